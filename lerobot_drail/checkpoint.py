@@ -1,0 +1,129 @@
+"""Run folders in LeRobot's layout, written atomically.
+
+```
+<run>/checkpoints/<env_steps:09d>/pretrained_model/   policy (config.json, model.safetensors, processors,
+                                                     train_config.json, training_summary.json)
+<run>/checkpoints/<env_steps:09d>/reward_model/       reward model (config.json, model.safetensors)
+<run>/checkpoints/<env_steps:09d>/training_state/     optimizers, RNG, env and loop state
+<run>/checkpoints/last -> <env_steps:09d>
+```
+A checkpoint is assembled in a hidden temporary folder and renamed into place, and `last` is
+swapped with an atomic rename, so an interrupted write never leaves a corrupt `last`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+import draccus
+import torch
+from lerobot.optim.optimizers import load_optimizer_state, save_optimizer_state
+from lerobot.policies.factory import make_pre_post_processors
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.random_utils import load_rng_state, save_rng_state
+from safetensors.torch import load_file, save_file
+
+PRETRAINED_MODEL = "pretrained_model"
+REWARD_MODEL = "reward_model"
+TRAINING_STATE = "training_state"
+TRAIN_CONFIG = "train_config.json"
+TRAINING_SUMMARY = "training_summary.json"
+
+
+def checkpoint_name(env_steps: int) -> str:
+    return f"{env_steps:09d}"
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+def save_policy(policy: PreTrainedPolicy, directory: Path) -> None:
+    """Policy weights + config + LeRobot processors (so lerobot-eval can load it as is)."""
+    policy.save_pretrained(directory)
+    preprocessor, postprocessor = make_pre_post_processors(policy.config)
+    preprocessor.save_pretrained(directory)
+    postprocessor.save_pretrained(directory)
+
+
+def save_checkpoint(
+    run_dir: Path,
+    env_steps: int,
+    policy: PreTrainedPolicy,
+    reward_model: torch.nn.Module | None,
+    train_config: Any,
+    summary: dict[str, Any],
+    optimizers: dict[str, torch.optim.Optimizer],
+    tensors: dict[str, torch.Tensor],
+    state: dict[str, Any],
+) -> Path:
+    """Write one checkpoint and point `last` at it; returns the checkpoint folder."""
+    root = run_dir / "checkpoints"
+    root.mkdir(parents=True, exist_ok=True)
+    name = checkpoint_name(env_steps)
+    tmp = root / f".tmp-{name}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    try:
+        _write_checkpoint(tmp, policy, reward_model, train_config, summary, optimizers, tensors, state)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    final = root / name
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    link_tmp = root / f".last-{os.getpid()}"
+    if link_tmp.is_symlink() or link_tmp.exists():
+        link_tmp.unlink()
+    link_tmp.symlink_to(name)
+    os.replace(link_tmp, root / "last")
+    return final
+
+
+def _write_checkpoint(
+    tmp: Path,
+    policy: PreTrainedPolicy,
+    reward_model: torch.nn.Module | None,
+    train_config: Any,
+    summary: dict[str, Any],
+    optimizers: dict[str, torch.optim.Optimizer],
+    tensors: dict[str, torch.Tensor],
+    state: dict[str, Any],
+) -> None:
+    pretrained = tmp / PRETRAINED_MODEL
+    save_policy(policy, pretrained)
+    with open(pretrained / TRAIN_CONFIG, "w") as f:
+        draccus.dump(train_config, f, indent=2)
+    (pretrained / TRAINING_SUMMARY).write_text(json.dumps(summary, indent=2))
+    if reward_model is not None:
+        reward_model.save_pretrained(tmp / REWARD_MODEL)
+    training_state = tmp / TRAINING_STATE
+    training_state.mkdir()
+    save_optimizer_state(optimizers, training_state)
+    save_rng_state(training_state)
+    save_file({k: v.contiguous() for k, v in tensors.items()}, str(training_state / "loop_tensors.safetensors"))
+    (training_state / "loop_state.json").write_text(json.dumps(state))
+
+
+def last_checkpoint(run_dir: Path) -> Path | None:
+    last = run_dir / "checkpoints" / "last"
+    return last.resolve() if last.exists() else None
+
+
+def load_training_state(
+    checkpoint: Path, optimizers: dict[str, torch.optim.Optimizer]
+) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """Restore optimizers and RNG in place; return the loop's tensors and JSON state."""
+    training_state = checkpoint / TRAINING_STATE
+    load_optimizer_state(optimizers, training_state)
+    load_rng_state(training_state)
+    tensors = load_file(str(training_state / "loop_tensors.safetensors"))
+    state = json.loads((training_state / "loop_state.json").read_text())
+    return tensors, state

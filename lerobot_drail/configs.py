@@ -1,0 +1,89 @@
+"""The training configuration (draccus): task, dataset, policy, reward model, PPO, run."""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.rewards import RewardModelConfig
+
+from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
+from lerobot_drail.rewards.drail.configuration_drail import DrailConfig
+from lerobot_drail.rl.ppo import PPOHyperparameters
+
+
+def default_dataset_repo_id(task: str) -> str:
+    return f"lerobot_drail/{task}_expert"
+
+
+def default_dataset_root(repo_id: str) -> Path:
+    """Where LeRobot looks for a dataset by repo id (`$HF_LEROBOT_HOME/<repo_id>`)."""
+    from lerobot.utils.constants import HF_LEROBOT_HOME
+
+    return Path(HF_LEROBOT_HOME) / repo_id
+
+
+@dataclass
+class DatasetSettings:
+    """The expert demonstrations: a LeRobotDataset folder (written by lerobot-drail-convert)."""
+
+    root: str | None = None  # default: $HF_LEROBOT_HOME/<repo_id>
+    repo_id: str | None = None  # default: lerobot_drail/<task>_expert
+    max_transitions: int | None = None  # keep only the first N transitions (data-efficiency runs)
+
+
+@dataclass
+class EvalSettings:
+    """Periodic evaluation during training (stochastic policy, frozen statistics, all cells)."""
+
+    n_episodes: int = 100
+    n_envs: int = 10
+    seed: int = 1000
+    every_env_steps: int = 1_000_000  # 0 disables periodic evaluation (a final one still runs)
+
+
+@dataclass
+class TrainConfig:
+    """`lerobot-drail-train`: adversarial imitation (reward_model set) with PPO as the learner."""
+
+    task: str = "maze"
+    dataset: DatasetSettings = field(default_factory=DatasetSettings)
+    policy: PreTrainedConfig = field(default_factory=PPOConfig)
+    reward_model: RewardModelConfig = field(default_factory=DrailConfig)
+    ppo: PPOHyperparameters = field(default_factory=PPOHyperparameters)
+    eval: EvalSettings = field(default_factory=EvalSettings)
+    total_env_steps: int = 25_000_000
+    seed: int = 1
+    output_dir: str | None = None  # default: outputs/train/<date>/<time>_<task>_<method>
+    job_name: str | None = None
+    resume: bool = False
+    save_every_env_steps: int = 1_000_000
+    torch_threads: int = 1
+    progress: bool = True
+    tensorboard: bool = False
+
+    def __post_init__(self) -> None:
+        if self.total_env_steps <= 0:
+            raise ValueError(f"total_env_steps must be positive, got {self.total_env_steps}")
+        if self.save_every_env_steps <= 0:
+            raise ValueError(f"save_every_env_steps must be positive, got {self.save_every_env_steps}")
+        if self.torch_threads <= 0:
+            raise ValueError(f"torch_threads must be positive, got {self.torch_threads}")
+
+    @property
+    def method(self) -> str:
+        return self.reward_model.type if self.reward_model is not None else self.policy.type
+
+    def resolve_paths(self) -> None:
+        """Fill the defaults that depend on other fields."""
+        if self.job_name is None:
+            self.job_name = f"{self.task}_{self.method}"
+        if self.output_dir is None:
+            now = dt.datetime.now()
+            self.output_dir = f"outputs/train/{now:%Y-%m-%d}/{now:%H-%M-%S}_{self.job_name}"
+        if self.dataset.repo_id is None:
+            self.dataset.repo_id = default_dataset_repo_id(self.task)
+        if self.dataset.root is None:
+            self.dataset.root = str(default_dataset_root(self.dataset.repo_id))

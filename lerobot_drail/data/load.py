@@ -1,0 +1,185 @@
+"""Load an expert LeRobotDataset v3 folder into tensors, in one pass.
+
+The parquet files are read directly with pyarrow (about 0.05 s for 10k frames), which needs
+neither LeRobot's reader (about 3 s to import) nor the network. The layout read is the one
+`LeRobotDataset` writes (`meta/info.json`, `data/chunk-*/file-*.parquet`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+
+if TYPE_CHECKING:
+    from lerobot_drail.tasks.registry import TaskSpec
+
+
+CODEBASE_VERSION = "v3.0"
+OBS_KEY = "observation.state"
+ACTION_KEY = "action"
+SUCCESS_KEY = "next.success"
+
+
+class DatasetError(ValueError):
+    """An expert dataset folder is missing, malformed or does not match the task."""
+
+
+@dataclass
+class ExpertTransitions:
+    """Expert (state, action) pairs, concatenated over episodes in recording order."""
+
+    obs: torch.Tensor  # [N, obs_dim] float32
+    actions: torch.Tensor  # [N, action_dim] float32
+    episode_index: torch.Tensor  # [N] int64, the dataset's episode index of each transition
+    n_episodes: int
+    root: Path | None = None
+    repo_id: str | None = None
+    fps: int | None = None
+
+    def __len__(self) -> int:
+        return self.obs.shape[0]
+
+
+def default_repo_id(root: Path | str) -> str:
+    """The repo id used for a local dataset folder when none is given."""
+    return f"local/{Path(root).resolve().name}"
+
+
+def load_expert_transitions(
+    root: Path | str,
+    task: TaskSpec | None = None,
+    repo_id: str | None = None,
+    trim_at_success: bool = True,
+    max_transitions: int | None = None,
+) -> ExpertTransitions:
+    """Read the expert dataset at `root` into tensors.
+
+    With `trim_at_success`, each episode is cut after its first frame whose `next.success` is
+    true (that frame included) and episodes that never succeed are dropped; otherwise the data
+    is returned as recorded. `max_transitions` keeps the first N transitions (after trimming).
+    With `task`, the observation and action dims are checked against it. `repo_id` (default:
+    derived from the folder name) is only recorded in the result. Raises `DatasetError`.
+    """
+    root = Path(root)
+    if max_transitions is not None and max_transitions <= 0:
+        raise DatasetError(f"max_transitions must be positive, got {max_transitions}")
+    info = _read_info(root, task)
+    features = info.get("features", {})
+    required = [OBS_KEY, ACTION_KEY, "episode_index", "index"] + ([SUCCESS_KEY] if trim_at_success else [])
+    missing = [key for key in required if key not in features]
+    if missing:
+        raise DatasetError(f"dataset {root} lacks the required feature(s) {', '.join(missing)}")
+    obs_dim = _feature_dim(root, features, OBS_KEY)
+    action_dim = _feature_dim(root, features, ACTION_KEY)
+    if task is not None:
+        for key, dim, expected in (
+            (OBS_KEY, obs_dim, task.obs_dim),
+            (ACTION_KEY, action_dim, task.action_dim),
+        ):
+            if dim != expected:
+                raise DatasetError(
+                    f"dataset {root} has {key} of dim {dim} but task {task.name} expects {expected}"
+                )
+
+    table = _read_frames(root, required, info)
+    obs = _matrix(root, table, OBS_KEY, obs_dim)
+    actions = _matrix(root, table, ACTION_KEY, action_dim)
+    episode = table.column("episode_index").to_numpy().astype(np.int64)
+    for key, values in ((OBS_KEY, obs), (ACTION_KEY, actions)):
+        bad = ~np.isfinite(values).all(axis=1)
+        if bad.any():
+            raise DatasetError(
+                f"dataset {root} has NaN/Inf values in {key} ({int(bad.sum())} frames, first at index {int(np.argmax(bad))})"
+            )
+
+    keep = np.ones(len(episode), dtype=bool)
+    if trim_at_success:
+        success = table.column(SUCCESS_KEY).to_numpy(zero_copy_only=False).reshape(len(episode), -1)[:, 0]
+        keep = _until_first_success(episode, success.astype(bool))
+    if max_transitions is not None:
+        keep &= np.cumsum(keep) <= max_transitions
+    if not keep.any():
+        why = " (no episode ever reaches next.success)" if trim_at_success else ""
+        raise DatasetError(f"dataset {root} has no transitions left after trimming{why}")
+
+    episode = episode[keep]
+    return ExpertTransitions(
+        obs=torch.from_numpy(obs[keep]),
+        actions=torch.from_numpy(actions[keep]),
+        episode_index=torch.from_numpy(episode),
+        n_episodes=int(len(np.unique(episode))),
+        root=root,
+        repo_id=repo_id or default_repo_id(root),
+        fps=info.get("fps"),
+    )
+
+
+def _read_info(root: Path, task: TaskSpec | None) -> dict:
+    if not root.is_dir():
+        task_name = task.name if task is not None else "maze"
+        raise DatasetError(
+            f"no dataset at {root}; create one with lerobot-drail-convert --task={task_name} --root={root}"
+        )
+    info_path = root / "meta" / "info.json"
+    if not info_path.is_file():
+        raise DatasetError(f"{root} is not a LeRobot v3 dataset (no meta/info.json)")
+    try:
+        info = json.loads(info_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise DatasetError(f"{info_path} is not valid JSON: {e}") from None
+    version = info.get("codebase_version") if isinstance(info, dict) else None
+    if version != CODEBASE_VERSION:
+        raise DatasetError(
+            f"{root} is not a LeRobot v3 dataset (codebase_version {version!r}, expected {CODEBASE_VERSION!r})"
+        )
+    return info
+
+
+def _feature_dim(root: Path, features: dict, key: str) -> int:
+    shape = features[key].get("shape")
+    if not isinstance(shape, list | tuple) or len(shape) != 1:
+        raise DatasetError(f"dataset {root} has {key} of shape {shape}, expected a 1-D vector")
+    return int(shape[0])
+
+
+def _read_frames(root: Path, columns: list[str], info: dict) -> pa.Table:
+    files = sorted((root / "data").glob("*/*.parquet"))
+    if not files:
+        raise DatasetError(f"dataset {root} has no data files (data/*/*.parquet)")
+    try:
+        table = pa.concat_tables([pq.read_table(f, columns=columns) for f in files])
+    except (pa.ArrowException, OSError) as e:
+        raise DatasetError(f"dataset {root} has unreadable data files: {e}") from None
+    total = info.get("total_frames")
+    if total is not None and table.num_rows != total:
+        raise DatasetError(
+            f"dataset {root} is incomplete: meta/info.json declares {total} frames but data/ holds {table.num_rows}"
+        )
+    index = table.column("index").to_numpy()
+    if len(index) > 1 and not (np.diff(index) > 0).all():
+        table = table.take(pa.array(np.argsort(index, kind="stable")))
+    return table
+
+
+def _matrix(root: Path, table: pa.Table, key: str, dim: int) -> np.ndarray:
+    column = table.column(key).combine_chunks()
+    values = column.flatten().to_numpy(zero_copy_only=False)
+    if column.null_count or values.size != len(column) * dim:
+        raise DatasetError(f"dataset {root} has {key} rows that are missing or not of dim {dim}")
+    return values.astype(np.float32).reshape(len(column), dim)
+
+
+def _until_first_success(episode: np.ndarray, success: np.ndarray) -> np.ndarray:
+    """Mask keeping each episode's frames up to and including its first success."""
+    _, inverse = np.unique(episode, return_inverse=True)
+    position = np.arange(len(episode))
+    first = np.full(inverse.max() + 1, len(episode))  # len(episode) = never succeeds
+    np.minimum.at(first, inverse[success], position[success])
+    return position <= np.where(first[inverse] < len(episode), first[inverse], -1)

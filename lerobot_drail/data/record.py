@@ -1,0 +1,387 @@
+"""Record scripted-expert demonstrations straight into a LeRobotDataset v3 folder.
+
+The dataset is written into a temporary sibling folder and renamed onto `root` only once it
+is complete (parquet closed, metadata finalized, card written), so `root` is never half-written.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import string
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+import lerobot_drail
+
+if TYPE_CHECKING:
+    from lerobot_drail.tasks.registry import TaskSpec
+
+CODEBASE_VERSION = "v3.0"
+OVERWRITE_FLAG = "--overwrite=true"
+
+
+class ExpertFailedError(RuntimeError):
+    """The scripted expert succeeds too rarely to collect the requested demonstrations."""
+
+
+@dataclass
+class RecordSummary:
+    """What `record_expert_dataset` wrote."""
+
+    root: Path
+    repo_id: str
+    n_episodes: int
+    n_frames: int
+    attempts: int
+    expert_success_rate: float  # kept episodes / attempted episodes
+    options: dict[str, Any]  # the env options used (task defaults merged with overrides)
+    seed: int
+
+
+@dataclass
+class _Episode:
+    obs: np.ndarray  # [T, obs_dim] float32, observation before each action
+    actions: np.ndarray  # [T, action_dim] float32, executed (clipped) action
+    rewards: np.ndarray  # [T] float32
+    success: np.ndarray  # [T] bool
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+def dataset_features(task: TaskSpec) -> dict[str, dict[str, Any]]:
+    """The LeRobot feature schema of an expert dataset of `task`."""
+    return {
+        "observation.state": {"dtype": "float32", "shape": (task.obs_dim,), "names": list(task.obs_names)},
+        "action": {"dtype": "float32", "shape": (task.action_dim,), "names": list(task.action_names)},
+        "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
+        "next.done": {"dtype": "bool", "shape": (1,), "names": None},
+        "next.success": {"dtype": "bool", "shape": (1,), "names": None},
+    }
+
+
+def cards_dir() -> Path:
+    """The repository's `datasets_cards/` folder (card templates)."""
+    return Path(lerobot_drail.__file__).resolve().parents[1] / "datasets_cards"
+
+
+def record_expert_dataset(
+    task: TaskSpec,
+    root: Path,
+    repo_id: str,
+    n_episodes: int | None = None,
+    seed: int = 0,
+    options: dict | None = None,
+    expert_kwargs: dict | None = None,
+    overwrite: bool = False,
+) -> RecordSummary:
+    """Roll out `task`'s scripted expert and keep its successful episodes as a LeRobotDataset.
+
+    Attempt k resets the env with seed `seed + k`; attempts stop once `n_episodes` successes
+    are kept (default `task.default_episodes`) and at most `2 * n_episodes` are made.
+    Raises `FileExistsError` if `root` exists and `overwrite` is False; with `overwrite` the
+    old dataset is replaced only after the new one is complete.
+    """
+    root = Path(root)
+    n_episodes = task.default_episodes if n_episodes is None else n_episodes
+    if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes <= 0:
+        raise ValueError(f"n_episodes must be a positive integer, got {n_episodes!r}")
+    if task.make_expert is None:
+        raise ValueError(f"task {task.name!r} has no scripted expert to record demonstrations with")
+    _check_destination(root, overwrite)
+    template = _card_template(task)
+
+    env_options = {**task.record_options, **(options or {})}
+    env = task.make_env(**env_options)
+    try:
+        expert = task.make_expert(seed=seed, **(expert_kwargs or {}))
+        card_values = _static_card_values(
+            task, env, expert, repo_id, n_episodes, seed, env_options, expert_kwargs
+        )
+        _check_placeholders(template, set(card_values) | _DYNAMIC_CARD_KEYS, task)
+
+        created_parents = [p for p in reversed(root.parents) if not p.exists()]
+        root.parent.mkdir(parents=True, exist_ok=True)
+        tmp = root.parent / f".{root.name}.tmp-{os.getpid()}"
+        shutil.rmtree(tmp, ignore_errors=True)
+        try:
+            kept, attempts = _record_into(tmp, task, env, expert, repo_id, n_episodes, seed)
+            n_frames = sum(len(ep) for ep in kept)
+            success_rate = len(kept) / attempts
+            card = template.format_map(
+                {
+                    **card_values,
+                    "n_episodes": len(kept),
+                    "n_frames": n_frames,
+                    "attempts": attempts,
+                    "expert_success_rate": f"{success_rate:.3f}",
+                    "expert_success_percent": f"{100 * success_rate:.1f}",
+                    "mean_episode_length": f"{n_frames / len(kept):.1f}",
+                    "date": datetime.now(UTC).date().isoformat(),
+                }
+            )
+            (tmp / "README.md").write_text(card)
+            _replace(tmp, root)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            for parent in reversed(created_parents):
+                if parent.is_dir() and not any(parent.iterdir()):
+                    parent.rmdir()
+            raise
+    finally:
+        env.close()
+
+    return RecordSummary(
+        root=root,
+        repo_id=repo_id,
+        n_episodes=len(kept),
+        n_frames=n_frames,
+        attempts=attempts,
+        expert_success_rate=success_rate,
+        options=env_options,
+        seed=seed,
+    )
+
+
+def _check_destination(root: Path, overwrite: bool) -> None:
+    if not root.exists():
+        return
+    if not overwrite:
+        raise FileExistsError(f"{root} already exists; pass {OVERWRITE_FLAG} to replace it")
+    # Refuse to replace anything that is not a dataset (a typo in --root must not delete a folder).
+    if not root.is_dir() or not ((root / "meta" / "info.json").is_file() or not any(root.iterdir())):
+        raise FileExistsError(f"{root} exists and is not a LeRobot dataset; refusing to overwrite it")
+
+
+def _record_into(
+    tmp: Path, task: TaskSpec, env: Any, expert: Any, repo_id: str, n_episodes: int, seed: int
+) -> tuple[list[_Episode], int]:
+    """Writes the dataset into `tmp`; returns the kept episodes and the number of attempts."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    dataset = LeRobotDataset.create(
+        repo_id,
+        fps=int(task.fps),
+        features=dataset_features(task),
+        root=tmp,
+        robot_type=task.robot_type,
+        use_videos=False,
+    )
+    kept: list[_Episode] = []
+    max_attempts = 2 * n_episodes
+    attempts = 0
+    try:
+        with _quiet_datasets():
+            while len(kept) < n_episodes:
+                if len(kept) + (max_attempts - attempts) < n_episodes:
+                    raise ExpertFailedError(
+                        f"the {task.name} expert succeeded in only {len(kept)} of {attempts} episodes "
+                        f"(fewer than half); cannot collect {n_episodes} successful demonstrations "
+                        f"within {max_attempts} attempts"
+                    )
+                episode = _rollout(task, env, expert, seed + attempts)
+                attempts += 1
+                if not episode.success[-1]:
+                    continue
+                kept.append(episode)
+                # Only successful episodes reach the writer, so no episode buffer is ever discarded.
+                for t in range(len(episode)):
+                    last = t == len(episode) - 1
+                    dataset.add_frame(
+                        {
+                            "observation.state": episode.obs[t],
+                            "action": episode.actions[t],
+                            "next.reward": episode.rewards[t : t + 1],
+                            "next.done": np.array([last]),
+                            "next.success": episode.success[t : t + 1],
+                            "task": task.description,
+                        }
+                    )
+                dataset.save_episode()
+    except BaseException:
+        # Close the parquet writers before the caller deletes the folder: otherwise a later
+        # garbage-collected finalize() would recreate files inside it.
+        with suppress(Exception):
+            dataset.finalize()
+        raise
+    dataset.finalize()
+    return kept, attempts
+
+
+@contextmanager
+def _quiet_datasets() -> Iterator[None]:
+    """Hides the progress bar of the `datasets.map` that every save_episode() runs."""
+    import datasets
+
+    enabled = datasets.is_progress_bar_enabled()
+    datasets.disable_progress_bars()
+    try:
+        yield
+    finally:
+        if enabled:
+            datasets.enable_progress_bars()
+
+
+def _rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> _Episode:
+    obs, _ = env.reset(seed=seed)
+    expert.reset(env, obs)
+    low, high = env.action_space.low, env.action_space.high
+    obs_list, act_list, rew_list, succ_list = [], [], [], []
+    while True:
+        obs = np.asarray(obs, dtype=np.float32)
+        action = np.clip(np.asarray(expert.act(obs), dtype=np.float32), low, high).astype(np.float32)
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        obs_list.append(obs)
+        act_list.append(action)
+        rew_list.append(reward)
+        succ_list.append(bool(info.get("is_success", False)))
+        obs = next_obs
+        if terminated or truncated:
+            break
+    episode = _Episode(
+        obs=np.stack(obs_list),
+        actions=np.stack(act_list),
+        rewards=np.asarray(rew_list, dtype=np.float32),
+        success=np.asarray(succ_list, dtype=bool),
+    )
+    if episode.obs.shape[1] != task.obs_dim or episode.actions.shape[1] != task.action_dim:
+        raise ValueError(
+            f"task {task.name} declares obs/action dims {task.obs_dim}/{task.action_dim} but its env "
+            f"produced {episode.obs.shape[1]}/{episode.actions.shape[1]}"
+        )
+    return episode
+
+
+def _replace(tmp: Path, root: Path) -> None:
+    """Atomically moves the finished dataset `tmp` onto `root` (replacing an old one)."""
+    if not root.exists():
+        tmp.rename(root)
+        return
+    old = root.parent / f".{root.name}.old-{os.getpid()}-{time.monotonic_ns()}"
+    root.rename(old)
+    try:
+        tmp.rename(root)
+    except BaseException:
+        old.rename(root)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+
+
+# --- dataset card ---------------------------------------------------------------------------
+
+_DYNAMIC_CARD_KEYS = {
+    "n_episodes",
+    "n_frames",
+    "attempts",
+    "expert_success_rate",
+    "expert_success_percent",
+    "mean_episode_length",
+    "date",
+}
+
+_FALLBACK_CARD = """---
+license: apache-2.0
+task_categories:
+- robotics
+tags:
+- LeRobot
+- drail
+- imitation-learning
+---
+
+# {repo_id}
+
+Scripted-expert demonstrations for the `{task}` task of `lerobot_drail`
+({description}), recorded with LeRobot {lerobot_version} on {date}.
+
+- Episodes: {n_episodes} successful of {attempts} attempts (expert success rate {expert_success_rate})
+- Frames: {n_frames} at {fps} fps; horizon {horizon}
+- `observation.state` ({obs_dim}): {obs_names}
+- `action` ({action_dim}): {action_names}
+
+Regenerate with:
+
+```bash
+{command}
+```
+"""
+
+
+def _card_template(task: TaskSpec) -> str:
+    if task.dataset_card is None:
+        return _FALLBACK_CARD
+    path = cards_dir() / task.dataset_card
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"dataset card template {path} for task {task.name!r} is missing (expected in the repository's "
+            "datasets_cards/ folder; is lerobot_drail installed in editable mode from the repository?)"
+        )
+    return path.read_text()
+
+
+def _check_placeholders(template: str, known: set[str], task: TaskSpec) -> None:
+    fields = {
+        name.split(".")[0].split("[")[0] for _, name, _, _ in string.Formatter().parse(template) if name
+    }
+    unknown = sorted(fields - known)
+    if unknown:
+        raise ValueError(
+            f"dataset card template for task {task.name!r} uses unknown placeholders {unknown}; "
+            f"known: {sorted(known)}"
+        )
+
+
+def _static_card_values(
+    task: TaskSpec,
+    env: Any,
+    expert: Any,
+    repo_id: str,
+    n_episodes: int,
+    seed: int,
+    env_options: dict[str, Any],
+    expert_kwargs: dict | None,
+) -> dict[str, Any]:
+    from importlib.metadata import version
+
+    cells = getattr(env.unwrapped, "cells", None)
+    action_noise = getattr(expert, "action_noise", (expert_kwargs or {}).get("action_noise"))
+    command = [
+        f"lerobot-drail-convert --task={task.name}",
+        f"--repo_id={repo_id}",
+        f"--n_episodes={n_episodes}",
+        f"--seed={seed}",
+    ]
+    if "coverage" in env_options:
+        command.append(f"--coverage={env_options['coverage']}")
+    if action_noise is not None:
+        command.append(f"--action_noise={action_noise}")
+    return {
+        "repo_id": repo_id,
+        "task": task.name,
+        "description": task.description,
+        "gym_id": task.gym_id,
+        "robot_type": task.robot_type,
+        "fps": task.fps,
+        "horizon": task.horizon,
+        "obs_dim": task.obs_dim,
+        "action_dim": task.action_dim,
+        "obs_names": ", ".join(task.obs_names),
+        "action_names": ", ".join(task.action_names),
+        "seed": seed,
+        "options": ", ".join(f"{k}={v}" for k, v in env_options.items()) or "none",
+        "coverage": env_options.get("coverage", "n/a"),
+        "coverage_cells": ", ".join(f"({i}, {j})" for i, j in cells) if cells is not None else "n/a",
+        "n_coverage_cells": len(cells) if cells is not None else "n/a",
+        "action_noise": action_noise if action_noise is not None else "n/a",
+        "command": " ".join(command),
+        "lerobot_version": version("lerobot"),
+        "codebase_version": CODEBASE_VERSION,
+    }

@@ -1,0 +1,406 @@
+"""Evaluating policies on the tasks: vectorised, seeded rollouts and LeRobot's eval_info schema.
+
+`evaluate_policy` runs `n_episodes` episodes over `n_envs` task envs stepped together, with one
+batched `policy.select_action` call per step. Episode `i` always uses env seed `seed + i`, so
+per-episode results do not depend on `n_envs` for a deterministic policy. (A stochastic policy
+draws its noise from torch's global generator, seeded with `seed` inside an isolated RNG scope,
+so results are reproducible for a given `(seed, n_envs)`.)
+
+`load_policy` loads a checkpoint folder, a local-hub repo or a Hugging Face Hub repo.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from lerobot_drail.hub import Checkpoint, recorded_task, resolve_checkpoint, resolve_pretrained
+from lerobot_drail.tasks.registry import TaskSpec
+
+logger = logging.getLogger(__name__)
+
+OBS_STATE = "observation.state"
+ACTION = "action"
+
+
+# --- loading ------------------------------------------------------------------------------------
+
+
+def load_policy(
+    path_or_id: str | Path, device: str = "cpu", hub_dir: str | Path | None = None
+) -> tuple[Any, Any, Any, Path]:
+    """Loads a policy and its processors.
+
+    `path_or_id`: a run folder, `<run>/checkpoints/last`, `.../<step>`, `.../pretrained_model`,
+    a local-hub repo id or a Hugging Face Hub repo id.
+    Returns `(policy, preprocessor, postprocessor, checkpoint_dir)` where `checkpoint_dir` is
+    `<run>/checkpoints/<step>` for a run checkpoint, else the folder holding config.json.
+    The policy is in eval mode on `device`.
+    """
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+    from lerobot.utils.device_utils import is_torch_device_available
+
+    if not is_torch_device_available(device):
+        raise ValueError(f"device {device!r} is not available on this machine")
+    ckpt = resolve_checkpoint(resolve_pretrained(path_or_id, hub_dir=hub_dir))
+    folder = ckpt.pretrained_dir
+    if not (folder / "model.safetensors").is_file():
+        raise FileNotFoundError(f"{folder} has a config.json but no model.safetensors")
+    try:
+        config = PreTrainedConfig.from_pretrained(folder)
+    except Exception as e:  # draccus/JSON errors, unknown policy type
+        raise ValueError(f"cannot read the policy config {folder / 'config.json'}: {_one_line(e)}") from e
+    config.device = device
+    policy_cls = get_policy_class(config.type)
+    try:
+        policy = policy_cls.from_pretrained(folder, config=config, strict=True)
+    except RuntimeError as e:  # missing / unexpected / mis-shaped weights
+        raise ValueError(f"the weights in {folder} do not match its config.json: {_one_line(e)}") from e
+    policy.to(device)
+    policy.eval()
+
+    if (folder / "policy_preprocessor.json").is_file() and (folder / "policy_postprocessor.json").is_file():
+        overrides = {}
+        if _has_step(folder / "policy_preprocessor.json", "device_processor"):
+            overrides = {"device_processor": {"device": device}}
+        preprocessor, postprocessor = make_pre_post_processors(
+            config, pretrained_path=str(folder), preprocessor_overrides=overrides
+        )
+    else:
+        logger.warning("%s has no saved processors; using fresh ones (no dataset statistics)", folder)
+        preprocessor, postprocessor = make_pre_post_processors(config)
+    return policy, preprocessor, postprocessor, ckpt.step_dir or folder
+
+
+def _has_step(pipeline_json: Path, registry_name: str) -> bool:
+    import json
+
+    try:
+        steps = json.loads(pipeline_json.read_text()).get("steps", [])
+    except (OSError, ValueError):
+        return False
+    return any(isinstance(s, dict) and s.get("registry_name") == registry_name for s in steps)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join((str(exc) or type(exc).__name__).split())
+
+
+def policy_dims(policy_or_config: Any) -> tuple[int | None, int | None]:
+    """(observation.state dim, action dim) of a policy or its config (None if unknown)."""
+    config = getattr(policy_or_config, "config", policy_or_config)
+    inputs = getattr(config, "input_features", {}) or {}
+    outputs = getattr(config, "output_features", {}) or {}
+    obs = inputs.get(OBS_STATE)
+    act = outputs.get(ACTION)
+    return (None if obs is None else int(obs.shape[0]), None if act is None else int(act.shape[0]))
+
+
+def check_policy_task(
+    policy: Any, task: TaskSpec, checkpoint: str | Path, trained_task: str | None = None
+) -> None:
+    """Raises ValueError if the policy's input/output dims do not fit `task`."""
+    obs_dim, act_dim = policy_dims(policy)
+    origin = f"task {trained_task}" if trained_task else "another task"
+    if obs_dim is not None and obs_dim != task.obs_dim:
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained for {origin} (obs dim {obs_dim}); "
+            f"task {task.name} expects obs dim {task.obs_dim}"
+        )
+    if act_dim is not None and act_dim != task.action_dim:
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained for {origin} (action dim {act_dim}); "
+            f"task {task.name} expects action dim {task.action_dim}"
+        )
+
+
+def checkpoint_task(checkpoint: Checkpoint | str | Path) -> str | None:
+    """The task recorded in a checkpoint (training_summary.json / train_config.json)."""
+    ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else resolve_checkpoint(checkpoint)
+    return recorded_task(ckpt.pretrained_dir)
+
+
+# --- video -------------------------------------------------------------------------------------
+
+
+class _VideoWriter:
+    """Streams RGB frames into an H.264 mp4 (no frame buffering)."""
+
+    def __init__(self, path: Path, fps: int):
+        self.path = path
+        self.fps = fps
+        self._container = None
+        self._stream = None
+
+    def add(self, frame: np.ndarray) -> None:
+        import av
+
+        if self._container is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._container = av.open(str(self.path), mode="w")
+            h, w = frame.shape[:2]
+            self._stream = self._container.add_stream("libx264", rate=self.fps)
+            # yuv420p needs even sizes
+            self._stream.height, self._stream.width = h - h % 2, w - w % 2
+            self._stream.pix_fmt = "yuv420p"
+        h, w = self._stream.height, self._stream.width
+        vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame[:h, :w, :3]), format="rgb24")
+        for packet in self._stream.encode(vf):
+            self._container.mux(packet)
+
+    def close(self) -> None:
+        if self._container is not None:
+            for packet in self._stream.encode():
+                self._container.mux(packet)
+            self._container.close()
+            self._container = None
+
+
+# --- evaluation --------------------------------------------------------------------------------
+
+
+@dataclass
+class _Episode:
+    index: int
+    seed: int
+    sum_reward: float = 0.0
+    max_reward: float = -np.inf
+    success: bool = False
+    length: int = 0
+    video: _VideoWriter | None = None
+
+
+def _check_markov(policy: Any) -> None:
+    config = getattr(policy, "config", None)
+    n_obs = getattr(config, "n_obs_steps", 1) or 1
+    n_act = getattr(config, "n_action_steps", 1) or 1
+    if n_obs > 1 or n_act > 1:
+        raise ValueError(
+            "evaluate_policy steps episodes that start at different times in one batch, which needs a "
+            f"policy without observation history or action queues (n_obs_steps={n_obs}, "
+            f"n_action_steps={n_act}); evaluate this policy with lerobot-eval instead"
+        )
+
+
+def evaluate_policy(
+    policy: Any,
+    task: TaskSpec,
+    n_episodes: int = 100,
+    seed: int = 1000,
+    n_envs: int = 10,
+    options: dict[str, Any] | None = None,
+    preprocessor: Any = None,
+    postprocessor: Any = None,
+    video_dir: Path | None = None,
+    n_videos: int = 0,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Runs `n_episodes` episodes of `task` and returns LeRobot's eval_info dict plus
+    `per_episode` and `eval_settings`.
+
+    `policy` needs `select_action({"observation.state": (B, obs_dim)}) -> (B, action_dim)` and
+    `reset()`; `options` override `task.train_options`; `preprocessor`/`postprocessor` are
+    LeRobot processor pipelines applied around the policy. Videos of the first `n_videos`
+    episodes are written to `video_dir/eval_episode_<i>.mp4`.
+    """
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
+    if n_envs < 1:
+        raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+    if n_videos < 0:
+        raise ValueError(f"n_videos must be >= 0, got {n_videos}")
+    if n_videos > 0 and video_dir is None:
+        raise ValueError("n_videos > 0 needs a video_dir")
+    _check_markov(policy)
+    n_videos = min(n_videos, n_episodes)
+    n_envs = min(n_envs, n_episodes)
+    opts = {**task.train_options, **(options or {})}
+    if n_videos:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # read when the first offscreen renderer is made
+    render_mode = "rgb_array" if n_videos else None
+    envs = [task.make_env(render_mode=render_mode, **opts) for _ in range(n_envs)]
+    fps = int(envs[0].metadata.get("render_fps", task.fps))
+    device = _policy_device(policy)
+
+    start = time.perf_counter()
+    was_training = bool(getattr(policy, "training", False))
+    if isinstance(policy, nn.Module):
+        policy.eval()
+    finished: list[_Episode] = []
+    obs = np.zeros((n_envs, task.obs_dim), dtype=np.float32)
+    slots: list[_Episode | None] = [None] * n_envs
+    next_episode = 0
+
+    def start_episode(i: int) -> None:
+        """Puts the next pending episode (if any) into env slot `i`."""
+        nonlocal next_episode
+        if next_episode >= n_episodes:
+            slots[i] = None
+            return
+        ep = _Episode(next_episode, seed + next_episode)
+        next_episode += 1
+        obs[i], _ = envs[i].reset(seed=ep.seed)
+        if ep.index < n_videos:
+            ep.video = _VideoWriter(Path(video_dir) / f"eval_episode_{ep.index}.mp4", fps)
+            ep.video.add(envs[i].render())
+        slots[i] = ep
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_episodes, desc=f"eval {task.name}", unit="ep")
+    try:
+        with torch.random.fork_rng(devices=_cuda_devices(device)), torch.inference_mode():
+            torch.manual_seed(seed)
+            policy.reset()
+            for i in range(n_envs):
+                start_episode(i)
+            while True:
+                active = [i for i, ep in enumerate(slots) if ep is not None]
+                if not active:
+                    break
+                actions = _act(policy, obs[active], task, device, preprocessor, postprocessor)
+                for row, i in enumerate(active):
+                    ep = slots[i]
+                    assert ep is not None
+                    next_obs, reward, terminated, truncated, info = envs[i].step(actions[row])
+                    ep.sum_reward += float(reward)
+                    ep.max_reward = max(ep.max_reward, float(reward))
+                    ep.success = ep.success or bool(info.get("is_success", False))
+                    ep.length += 1
+                    obs[i] = next_obs
+                    if ep.video is not None:
+                        ep.video.add(envs[i].render())
+                    if terminated or truncated:
+                        if ep.video is not None:
+                            ep.video.close()
+                        finished.append(ep)
+                        if bar is not None:
+                            bar.update(1)
+                        start_episode(i)
+    finally:
+        for ep in slots:
+            if ep is not None and ep.video is not None:
+                ep.video.close()
+        for env in envs:
+            env.close()
+        if bar is not None:
+            bar.close()
+        if isinstance(policy, nn.Module):
+            policy.train(was_training)
+
+    elapsed = time.perf_counter() - start
+    finished.sort(key=lambda e: e.index)
+    video_paths = [str(Path(video_dir) / f"eval_episode_{i}.mp4") for i in range(n_videos)]
+    return _eval_info(policy, task, finished, seed, n_envs, opts, elapsed, video_paths)
+
+
+def _policy_device(policy: Any) -> torch.device:
+    if isinstance(policy, nn.Module):
+        for p in policy.parameters():
+            return p.device
+        for b in policy.buffers():
+            return b.device
+    return torch.device("cpu")
+
+
+def _cuda_devices(device: torch.device) -> list[int]:
+    return [device.index or 0] if device.type == "cuda" else []
+
+
+def _act(
+    policy: Any, obs: np.ndarray, task: TaskSpec, device: torch.device, preprocessor: Any, postprocessor: Any
+) -> np.ndarray:
+    batch: dict[str, Any] = {OBS_STATE: torch.from_numpy(np.ascontiguousarray(obs)).to(device)}
+    if preprocessor is not None:
+        batch["task"] = [task.description] * len(obs)
+        batch = preprocessor(batch)
+    action = policy.select_action(batch)
+    if postprocessor is not None:
+        action = postprocessor(action)
+    action = torch.as_tensor(action).detach().to("cpu", torch.float32).numpy()
+    if action.shape != (len(obs), task.action_dim):
+        raise ValueError(
+            f"policy returned actions of shape {action.shape}, expected {(len(obs), task.action_dim)}"
+        )
+    return action
+
+
+def _eval_info(
+    policy: Any,
+    task: TaskSpec,
+    episodes: list[_Episode],
+    seed: int,
+    n_envs: int,
+    options: dict[str, Any],
+    elapsed: float,
+    video_paths: list[str],
+) -> dict[str, Any]:
+    n = len(episodes)
+    sum_rewards = [e.sum_reward for e in episodes]
+    max_rewards = [e.max_reward for e in episodes]
+    successes = [e.success for e in episodes]
+    aggregated = {
+        "avg_sum_reward": float(np.mean(sum_rewards)),
+        "avg_max_reward": float(np.mean(max_rewards)),
+        "pc_success": float(np.mean(successes) * 100.0),
+        "n_episodes": n,
+    }
+    config = getattr(policy, "config", None)
+    stochastic = getattr(config, "stochastic_eval", None)
+    return {
+        "per_task": [
+            {
+                "task_group": task.env_type,
+                "task_id": 0,
+                "metrics": {
+                    "sum_rewards": sum_rewards,
+                    "max_rewards": max_rewards,
+                    "successes": successes,
+                    "video_paths": video_paths,
+                    "predicted_video_paths": [],
+                },
+            }
+        ],
+        "per_group": {task.env_type: {**aggregated, "video_paths": video_paths, "predicted_video_paths": []}},
+        "overall": {
+            **aggregated,
+            "eval_s": elapsed,
+            "eval_ep_s": elapsed / max(n, 1),
+            "video_paths": video_paths,
+            "predicted_video_paths": [],
+        },
+        "per_episode": [
+            {
+                "episode_index": e.index,
+                "seed": e.seed,
+                "success": e.success,
+                "sum_reward": e.sum_reward,
+                "max_reward": e.max_reward,
+                "length": e.length,
+            }
+            for e in episodes
+        ],
+        "eval_settings": {
+            "task": task.name,
+            "gym_id": task.gym_id,
+            "env_type": task.env_type,
+            "n_episodes": n,
+            "seed": seed,
+            "n_envs": n_envs,
+            "options": options,
+            "stochastic": None if stochastic is None else bool(stochastic),
+            "policy_type": getattr(config, "type", type(policy).__name__),
+            "success_metric": task.success_metric,
+        },
+    }

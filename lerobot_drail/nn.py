@@ -1,0 +1,80 @@
+"""Network builders and the running normaliser shared by every learner."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
+
+
+def mlp(in_dim: int, hidden_dims: Sequence[int], out_dim: int, activation: str = "tanh") -> nn.Sequential:
+    """A plain MLP: Linear -> activation for each hidden layer, then a linear head."""
+    act = ACTIVATIONS[activation]
+    layers: list[nn.Module] = []
+    last = in_dim
+    for width in hidden_dims:
+        layers += [nn.Linear(last, width), act()]
+        last = width
+    layers.append(nn.Linear(last, out_dim))
+    return nn.Sequential(*layers)
+
+
+def orthogonal_init_(module: nn.Module, gain: float = math.sqrt(2.0)) -> None:
+    """Orthogonal weights and zero biases for every Linear layer inside `module`."""
+    for layer in module.modules():
+        if isinstance(layer, nn.Linear):
+            nn.init.orthogonal_(layer.weight, gain=gain)
+            nn.init.zeros_(layer.bias)
+
+
+class RunningMeanStd(nn.Module):
+    """Running mean and variance (parallel-merge of batch moments), stored as buffers.
+
+    Used for observation normalisation (states fed to the policy and the discriminator) and for
+    the return-std reward normalisation. Buffers travel with `state_dict`, so a saved model
+    normalises exactly as it did when it was trained.
+    """
+
+    def __init__(self, shape: Sequence[int] | int, epsilon: float = 1e-4, clip: float | None = 10.0):
+        super().__init__()
+        shape = (shape,) if isinstance(shape, int) else tuple(shape)
+        self.register_buffer("mean", torch.zeros(shape, dtype=torch.float64))
+        self.register_buffer("var", torch.ones(shape, dtype=torch.float64))
+        self.register_buffer("count", torch.tensor(epsilon, dtype=torch.float64))
+        self.clip = clip
+        self.frozen = False
+
+    @torch.no_grad()
+    def update(self, batch: torch.Tensor) -> None:
+        """Merge the moments of `batch` (leading dims are samples) into the running moments."""
+        if self.frozen:
+            return
+        batch = batch.reshape(-1, *self.mean.shape).to(torch.float64)
+        n = batch.shape[0]
+        if n == 0:
+            return
+        batch_mean = batch.mean(0)
+        batch_var = batch.var(0, unbiased=False)
+        delta = batch_mean - self.mean
+        total = self.count + n
+        self.mean += delta * (n / total)
+        m2 = self.var * self.count + batch_var * n + delta.square() * (self.count * n / total)
+        self.var.copy_(m2 / total)
+        self.count.copy_(total)
+
+    def normalize(self, x: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
+        """(x - mean) / std, clipped to +-clip, in x's dtype."""
+        mean = self.mean.to(x.dtype)
+        std = torch.sqrt(self.var + eps).to(x.dtype)
+        out = (x - mean) / std
+        if self.clip is not None:
+            out = out.clamp(-self.clip, self.clip)
+        return out
+
+    def scale(self, x: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
+        """x / std without centring (used for return-based reward scaling)."""
+        return x / torch.sqrt(self.var + eps).to(x.dtype)

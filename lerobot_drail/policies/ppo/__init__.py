@@ -1,0 +1,3 @@
+from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
+
+__all__ = ["PPOConfig"]

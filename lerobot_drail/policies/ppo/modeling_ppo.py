@@ -1,0 +1,112 @@
+"""PPO Gaussian actor-critic as a LeRobot policy."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import nn
+
+from lerobot_drail.nn import ACTIVATIONS, RunningMeanStd
+from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
+
+LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
+
+
+class TwinMLP(nn.Module):
+    """Two MLP trunks of the same shape over the same input (actor and critic), computed as
+    one batched matmul per layer. Mathematically two independent networks; fusing them halves
+    the number of operations in the PPO update, where per-op overhead dominates."""
+
+    def __init__(self, in_dim: int, hidden_dims: list[int], activation: str = "tanh", gain: float = math.sqrt(2)):
+        super().__init__()
+        dims = [in_dim, *hidden_dims]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(dims[:-1], dims[1:], strict=True):
+            w = torch.empty(2, fan_out, fan_in)
+            for k in range(2):
+                nn.init.orthogonal_(w[k], gain=gain)
+            self.weights.append(nn.Parameter(w.transpose(1, 2).contiguous()))
+            self.biases.append(nn.Parameter(torch.zeros(2, 1, fan_out)))
+        self.act = ACTIVATIONS[activation]()
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = x.unsqueeze(0).expand(2, *x.shape)
+        for w, b in zip(self.weights, self.biases, strict=True):
+            h = self.act(torch.baddbmm(b, h, w))
+        return h[0], h[1]
+
+
+class PPOPolicy(PreTrainedPolicy):
+    """Diagonal Gaussian policy with a state-independent log-std and a separate value trunk.
+
+    All public methods take raw (unnormalised) observations, except the `*_normalized`
+    helpers used inside the training loop.
+    """
+
+    config_class = PPOConfig
+    name = "ppo"
+
+    def __init__(self, config: PPOConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        obs_dim = config.input_features[OBS_STATE].shape[0]
+        action_dim = config.output_features[ACTION].shape[0]
+        self.obs_normalizer = RunningMeanStd(obs_dim, clip=config.obs_clip)
+        self.trunks = TwinMLP(obs_dim, config.hidden_dims, config.activation)
+        self.action_head = nn.Linear(config.hidden_dims[-1], action_dim)
+        self.value_head = nn.Linear(config.hidden_dims[-1], 1)
+        nn.init.orthogonal_(self.action_head.weight, gain=1.0)
+        nn.init.zeros_(self.action_head.bias)
+        nn.init.orthogonal_(self.value_head.weight, gain=math.sqrt(2))
+        nn.init.zeros_(self.value_head.bias)
+        self.log_std = nn.Parameter(torch.full((action_dim,), float(config.init_log_std)))
+
+    # --- training-loop API (normalised observations) ---------------------------------------
+    def forward_normalized(self, obs_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(action mean, value) for normalised observations."""
+        actor_h, critic_h = self.trunks(obs_n)
+        return self.action_head(actor_h), self.value_head(critic_h).squeeze(-1)
+
+    def log_prob(self, mean: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        z = (actions - mean) * torch.exp(-self.log_std)
+        return (-0.5 * z.square() - self.log_std - LOG_SQRT_2PI).sum(-1)
+
+    def entropy(self) -> torch.Tensor:
+        return (self.log_std + 0.5 + LOG_SQRT_2PI).sum()
+
+    def sample_normalized(self, obs_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Sample actions; returns (action, log-prob, value)."""
+        mean, value = self.forward_normalized(obs_n)
+        action = mean + torch.randn_like(mean) * torch.exp(self.log_std)
+        return action, self.log_prob(mean, action), value
+
+    # --- LeRobot policy API (raw observations) ---------------------------------------------
+    def get_optim_params(self):
+        return self.parameters()
+
+    def reset(self) -> None:
+        pass
+
+    def forward(self, batch: dict[str, torch.Tensor], reduction: str = "mean"):
+        raise NotImplementedError(
+            "ppo is trained online by lerobot-drail-train (rollouts + adversarial rewards), "
+            "not from a fixed dataset with lerobot-train"
+        )
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
+        obs = batch[OBS_STATE]
+        obs_n = self.obs_normalizer.normalize(obs.to(torch.float32))
+        mean, _ = self.forward_normalized(obs_n)
+        if self.config.stochastic_eval:
+            return mean + torch.randn_like(mean) * torch.exp(self.log_std)
+        return mean
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
+        return self.select_action(batch).unsqueeze(1)

@@ -1,0 +1,163 @@
+"""Adversarial reward models: the shared base of DRAIL, DiffAIL, GAIL and WAIL.
+
+A reward model is a LeRobot `PreTrainedRewardModel` (config.json + model.safetensors). Its
+discriminator sees running-normalised states (the same running statistics as the policy,
+stored in the model as `obs_normalizer`) and raw actions. The public LeRobot API
+(`compute_reward`, `forward`) takes raw observations; the `*_normalized` methods are what the
+training loop calls on rollout tensors that are already normalised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from lerobot.configs.rewards import RewardModelConfig
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
+from lerobot.rewards.pretrained import PreTrainedRewardModel
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor
+
+from lerobot_drail.nn import RunningMeanStd
+
+
+@dataclass
+class AdversarialRewardConfig(RewardModelConfig):
+    """Options shared by every adversarial reward model."""
+
+    hidden_dims: list[int] = field(default_factory=lambda: [128, 128, 128])
+    learning_rate: float = 1e-3
+    optimizer: str = "adam"  # "adam" or "rmsprop"
+    batch_size: int = 128  # expert and agent samples per discriminator step (each)
+    state_only: bool = False  # the discriminator ignores the action
+    reward_offset: float = 0.0  # added to every reward (the paper's Walker runs use +20)
+    normalize_reward: bool = False  # divide by the running std of the discounted reward return
+    reward_gamma: float = 0.99
+    obs_clip: float = 10.0
+    device: str | None = "cpu"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.optimizer not in ("adam", "rmsprop"):
+            raise ValueError(f"reward_model.optimizer must be 'adam' or 'rmsprop', got {self.optimizer!r}")
+        if self.batch_size <= 0 or self.batch_size % 2:
+            raise ValueError(f"reward_model.batch_size must be a positive even number, got {self.batch_size}")
+        if self.learning_rate <= 0:
+            raise ValueError(f"reward_model.learning_rate must be positive, got {self.learning_rate}")
+
+    def get_optimizer_preset(self) -> OptimizerConfig:
+        return AdamConfig(lr=self.learning_rate, grad_clip_norm=1e9)
+
+    def set_dims(self, obs_dim: int, action_dim: int) -> None:
+        self.input_features = {
+            OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(obs_dim,)),
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(action_dim,)),
+        }
+
+    def validate_features(self) -> None:
+        for key in (OBS_STATE, ACTION):
+            if key not in self.input_features:
+                raise ValueError(
+                    f"reward model {self.type!r} needs input feature {key!r}; "
+                    f"got {sorted(self.input_features)} (set them with config.set_dims)"
+                )
+
+    @property
+    def obs_dim(self) -> int:
+        return self.input_features[OBS_STATE].shape[0]
+
+    @property
+    def action_dim(self) -> int:
+        return self.input_features[ACTION].shape[0]
+
+    @property
+    def input_dim(self) -> int:
+        return self.obs_dim if self.state_only else self.obs_dim + self.action_dim
+
+
+class AdversarialRewardModel(PreTrainedRewardModel):
+    """Base of the discriminators. Subclasses implement `logits_normalized` (the classifier
+    logit log D - log(1 - D)); GAIL-style losses and rewards follow from it, WAIL overrides
+    `discriminator_loss_normalized` and `reward_normalized`."""
+
+    config_class = AdversarialRewardConfig
+    name = "adversarial"
+
+    def __init__(self, config: AdversarialRewardConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        super().__init__(config)
+        if not config.input_features and dataset_meta is not None:
+            config.set_dims(dataset_meta.features[OBS_STATE]["shape"][0], dataset_meta.features[ACTION]["shape"][0])
+        config.validate_features()
+        self.config = config
+        self.obs_normalizer = RunningMeanStd(config.obs_dim, clip=config.obs_clip)
+        # Running statistics of the discounted reward return (used when normalize_reward).
+        self.return_normalizer = RunningMeanStd((), clip=None)
+
+    # --- inputs -------------------------------------------------------------------------------
+    def model_input(self, obs_n: Tensor, actions: Tensor) -> Tensor:
+        return obs_n if self.config.state_only else torch.cat([obs_n, actions], dim=-1)
+
+    # --- to implement -------------------------------------------------------------------------
+    def logits_normalized(self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1) -> Tensor:
+        """log D(s, a) - log(1 - D(s, a)), shape (B,).
+
+        `n_evaluations` > 1 says the batch is that many equal, independent evaluations
+        stacked together (diffusion discriminators draw their timesteps per evaluation)."""
+        raise NotImplementedError
+
+    def discriminator_loss_normalized(
+        self, expert_obs: Tensor, expert_actions: Tensor, agent_obs: Tensor, agent_actions: Tensor
+    ) -> tuple[Tensor, dict[str, float]]:
+        """BCE(D(expert), 1) + BCE(D(agent), 0), each averaged over its batch."""
+        n_expert = expert_obs.shape[0]
+        logits = self.logits_normalized(
+            torch.cat([expert_obs, agent_obs]),
+            torch.cat([expert_actions, agent_actions]),
+            n_evaluations=2 if agent_obs.shape[0] == n_expert else 1,
+        )
+        expert_logits, agent_logits = logits[:n_expert], logits[n_expert:]
+        expert_loss = F.softplus(-expert_logits).mean()
+        agent_loss = F.softplus(agent_logits).mean()
+        with torch.no_grad():
+            stats = {
+                "disc_loss": (expert_loss + agent_loss).item(),
+                "d_expert": torch.sigmoid(expert_logits).mean().item(),
+                "d_agent": torch.sigmoid(agent_logits).mean().item(),
+            }
+        return expert_loss + agent_loss, stats
+
+    def reward_normalized(self, obs_n: Tensor, actions: Tensor) -> Tensor:
+        """The policy's reward before return normalisation: log D - log(1 - D) + offset."""
+        return self.logits_normalized(obs_n, actions) + self.config.reward_offset
+
+    # --- LeRobot API (raw observations) -------------------------------------------------------
+    def normalize_obs(self, obs: Tensor) -> Tensor:
+        return self.obs_normalizer.normalize(obs.to(torch.float32))
+
+    @torch.no_grad()
+    def compute_reward(self, batch: dict[str, Tensor]) -> Tensor:
+        """Reward of each (observation.state, action) pair of a LeRobot batch, shape (B,)."""
+        return self.reward_normalized(self.normalize_obs(batch[OBS_STATE]), batch[ACTION].to(torch.float32))
+
+    def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
+        """Discriminator loss on `{"expert": lerobot_batch, "agent": lerobot_batch}` (raw observations)."""
+        expert, agent = batch["expert"], batch["agent"]
+        return self.discriminator_loss_normalized(
+            self.normalize_obs(expert[OBS_STATE]),
+            expert[ACTION].to(torch.float32),
+            self.normalize_obs(agent[OBS_STATE]),
+            agent[ACTION].to(torch.float32),
+        )
+
+    def make_optimizer(self) -> torch.optim.Optimizer:
+        params = [p for p in self.parameters() if p.requires_grad]
+        if self.config.optimizer == "rmsprop":
+            return torch.optim.RMSprop(params, lr=self.config.learning_rate)
+        return torch.optim.Adam(params, lr=self.config.learning_rate, fused=True)
+
+    def push_model_to_hub(self, cfg, state_dict=None, dataset_meta=None, **kwargs):  # noqa: D401
+        # LeRobot 0.6.1's lerobot-train passes extra arguments (upstream issue #4011).
+        raise NotImplementedError("publish reward models with lerobot-drail-push")

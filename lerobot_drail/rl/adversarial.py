@@ -1,0 +1,302 @@
+"""The adversarial imitation loop: rollout -> discriminator update -> batched relabel -> PPO.
+
+One iteration (method-facts sections 1, 3, 5):
+1. collect n_envs x n_steps transitions with the current policy (observations normalised with
+   the running statistics, which the rollout updates);
+2. update the discriminator for one pass over the rollout's agent data in minibatches of
+   `batch_size` agent and `batch_size` expert samples (expert states normalised with the same
+   running statistics);
+3. recompute every reward of the rollout with the updated discriminator in one batched pass
+   (plus the optional offset and return-std normalisation);
+4. PPO update on those rewards, with the learning rate decayed linearly to zero.
+The environment reward is never used for learning, only reported.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.rewards.factory import make_reward_model
+from lerobot.utils.constants import ACTION, OBS_STATE
+from tqdm import tqdm
+
+import lerobot_drail
+from lerobot_drail import checkpoint as ckpt
+from lerobot_drail.configs import TrainConfig
+from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
+from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
+from lerobot_drail.rewards.base import AdversarialRewardModel
+from lerobot_drail.rl.ppo import ppo_update
+from lerobot_drail.rl.rollout import Rollout, RolloutCollector
+from lerobot_drail.tasks import TaskSpec, get_task
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    checkpoint: Path
+    env_steps: int
+    final_eval: dict[str, Any] | None
+
+
+def update_discriminator(
+    reward_model: AdversarialRewardModel,
+    optimizer: torch.optim.Optimizer,
+    expert_obs_n: torch.Tensor,
+    expert_actions: torch.Tensor,
+    rollout: Rollout,
+) -> dict[str, float]:
+    """One pass over the rollout's agent data (at most as many steps as the expert set allows)."""
+    batch = reward_model.config.batch_size
+    agent_obs, agent_actions = rollout.flat("obs"), rollout.flat("env_actions")
+    n_updates = min(agent_obs.shape[0] // batch, expert_obs_n.shape[0] // batch)
+    agent_order = torch.randperm(agent_obs.shape[0])[: n_updates * batch].view(n_updates, batch)
+    expert_order = torch.randperm(expert_obs_n.shape[0])[: n_updates * batch].view(n_updates, batch)
+    totals: dict[str, float] = {}
+    for agent_idx, expert_idx in zip(agent_order, expert_order, strict=True):
+        loss, stats = reward_model.discriminator_loss_normalized(
+            expert_obs_n[expert_idx], expert_actions[expert_idx], agent_obs[agent_idx], agent_actions[agent_idx]
+        )
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        for key, value in stats.items():
+            totals[key] = totals.get(key, 0.0) + value
+    return {key: value / max(n_updates, 1) for key, value in totals.items()}
+
+
+@torch.no_grad()
+def relabel_rewards(reward_model: AdversarialRewardModel, rollout: Rollout, running_return: torch.Tensor) -> None:
+    """Fill `rollout.rewards` from the reward model in one batched pass.
+
+    With `normalize_reward`, each reward is divided by the running std of the per-env
+    discounted reward return (no centring, no clipping); `running_return` carries that
+    return across iterations and is updated in place.
+    """
+    rewards = reward_model.reward_normalized(rollout.flat("obs"), rollout.flat("env_actions"))
+    rewards = rewards.view(rollout.n_steps, rollout.n_envs)
+    cfg = reward_model.config
+    if cfg.normalize_reward:
+        normalizer = reward_model.return_normalizer
+        for t in range(rollout.n_steps):
+            running_return.mul_(cfg.reward_gamma).add_(rewards[t])
+            normalizer.update(running_return)
+            rewards[t] = normalizer.scale(rewards[t])
+            running_return.mul_(1.0 - rollout.done[t])
+    rollout.rewards.copy_(rewards)
+
+
+def configure_models(cfg: TrainConfig, task: TaskSpec) -> tuple[PPOPolicy, AdversarialRewardModel]:
+    """Build the policy and reward model for the task's dims; they share one obs normaliser."""
+    if cfg.policy.type != "ppo":
+        raise ValueError(f"the adversarial trainer learns a 'ppo' policy, got policy.type={cfg.policy.type!r}")
+    if not isinstance(cfg.reward_model, lerobot_drail.rewards.base.AdversarialRewardConfig):
+        raise ValueError(f"reward_model.type={cfg.reward_model.type!r} is not an adversarial reward model")
+    cfg.policy.input_features = {OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(task.obs_dim,))}
+    cfg.policy.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,))}
+    cfg.reward_model.set_dims(task.obs_dim, task.action_dim)
+    cfg.reward_model.obs_clip = cfg.policy.obs_clip
+    policy = PPOPolicy(cfg.policy)
+    reward_model = make_reward_model(cfg.reward_model)
+    reward_model.obs_normalizer = policy.obs_normalizer
+    return policy, reward_model
+
+
+def load_expert(cfg: TrainConfig, task: TaskSpec) -> ExpertTransitions:
+    return load_expert_transitions(
+        cfg.dataset.root,
+        task=task,
+        repo_id=cfg.dataset.repo_id,
+        trim_at_success=task.success_metric,
+        max_transitions=cfg.dataset.max_transitions,
+    )
+
+
+class MetricsLog:
+    """Append-only JSONL metrics file; on resume, lines past the checkpoint are dropped."""
+
+    def __init__(self, path: Path, resume_env_steps: int | None = None):
+        self.path = path
+        if resume_env_steps is not None and path.exists():
+            kept = [line for line in path.read_text().splitlines() if json.loads(line)["env_steps"] <= resume_env_steps]
+            path.write_text("".join(line + "\n" for line in kept))
+        self.file = open(path, "a")  # noqa: SIM115
+
+    def write(self, record: dict[str, Any]) -> None:
+        self.file.write(json.dumps(record) + "\n")
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def run_evaluation(policy: PPOPolicy, task: TaskSpec, cfg: TrainConfig) -> dict[str, Any]:
+    from lerobot_drail.evaluation import evaluate_policy
+
+    # Evaluation draws its own random numbers so that it does not perturb training.
+    with torch.random.fork_rng():
+        torch.manual_seed(cfg.eval.seed)
+        return evaluate_policy(policy, task, n_episodes=cfg.eval.n_episodes, seed=cfg.eval.seed, n_envs=cfg.eval.n_envs)
+
+
+def train(cfg: TrainConfig) -> TrainResult:
+    """Train a PPO policy against an adversarial reward model; returns the final checkpoint."""
+    cfg.resolve_paths()
+    task = get_task(cfg.task)
+    run_dir = Path(cfg.output_dir)
+    resume_from = ckpt.last_checkpoint(run_dir) if cfg.resume else None
+    if cfg.resume and resume_from is None:
+        raise FileNotFoundError(f"--resume=true but {run_dir} has no checkpoint to resume from")
+    if not cfg.resume and run_dir.exists():
+        raise FileExistsError(f"{run_dir} already exists; continue it with --resume=true or choose another --output_dir")
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.seed)
+
+    expert = load_expert(cfg, task)
+    policy, reward_model = configure_models(cfg, task)
+    hp = cfg.ppo
+    envs = task.make_batched_env(hp.n_envs)
+    collector = RolloutCollector(envs, policy, hp.n_steps, seed=cfg.seed)
+    policy_optimizer = torch.optim.Adam(
+        policy.parameters(), lr=cfg.policy.optimizer_lr, eps=cfg.policy.optimizer_eps, fused=True
+    )
+    optimizers = {"policy": policy_optimizer, "reward_model": reward_model.make_optimizer()}
+    steps_per_iteration = hp.n_envs * hp.n_steps
+    n_iterations = max(1, cfg.total_env_steps // steps_per_iteration)
+    running_return = torch.zeros(hp.n_envs)
+    start_iteration, wall_offset, last_eval = 0, 0.0, None
+
+    if resume_from is not None:
+        policy.load_state_dict(PPOPolicy.from_pretrained(resume_from / ckpt.PRETRAINED_MODEL).state_dict())
+        reward_state = type(reward_model).from_pretrained(resume_from / ckpt.REWARD_MODEL).state_dict()
+        reward_model.load_state_dict(reward_state)
+        tensors, state = ckpt.load_training_state(resume_from, optimizers)
+        running_return.copy_(tensors["running_return"])
+        collector.load_state_dict(state["collector"])
+        start_iteration, wall_offset, last_eval = state["iteration"], state["wall_time_s"], state.get("last_eval")
+        logger.info("resuming %s from %s (iteration %d)", run_dir, resume_from.name, start_iteration)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    metrics = MetricsLog(run_dir / "metrics.jsonl", start_iteration * steps_per_iteration if resume_from else None)
+    writer = _tensorboard_writer(run_dir) if cfg.tensorboard else None
+
+    command = "lerobot-drail-train " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    summary_base = {
+        "task": task.name,
+        "method": cfg.method,
+        "policy_type": cfg.policy.type,
+        "seed": cfg.seed,
+        "dataset": {"repo_id": cfg.dataset.repo_id, "root": str(cfg.dataset.root), "n_episodes": expert.n_episodes, "n_transitions": len(expert)},
+        "command": command,
+        "lerobot_drail_version": lerobot_drail.__version__,
+    }
+
+    def save(iteration: int, wall: float) -> Path:
+        env_steps = iteration * steps_per_iteration
+        summary = {**summary_base, "env_steps": env_steps, "iterations": iteration, "wall_time_s": round(wall, 1), "last_eval": last_eval}
+        state = {"iteration": iteration, "wall_time_s": wall, "collector": collector.state_dict(), "last_eval": last_eval}
+        return ckpt.save_checkpoint(
+            run_dir, env_steps, policy, reward_model, cfg, summary, optimizers, {"running_return": running_return}, state
+        )
+
+    start = time.perf_counter() - wall_offset
+    bar = tqdm(total=n_iterations * steps_per_iteration, initial=start_iteration * steps_per_iteration, unit="step",
+               unit_scale=True, disable=not cfg.progress, dynamic_ncols=True, desc=f"{task.name}/{cfg.method}")
+    recent: list[dict[str, float]] = []
+    checkpoint_path = resume_from
+    save_every = max(1, cfg.save_every_env_steps // steps_per_iteration)
+    eval_every = cfg.eval.every_env_steps // steps_per_iteration if cfg.eval.every_env_steps > 0 else 0
+    try:
+        for iteration in range(start_iteration, n_iterations):
+            t0 = time.perf_counter()
+            if hp.linear_lr_decay:
+                policy_optimizer.param_groups[0]["lr"] = cfg.policy.optimizer_lr * (1.0 - iteration / n_iterations)
+            rollout = collector.collect()
+            t1 = time.perf_counter()
+            expert_obs_n = policy.obs_normalizer.normalize(expert.obs)
+            disc_stats = update_discriminator(reward_model, optimizers["reward_model"], expert_obs_n, expert.actions, rollout)
+            t2 = time.perf_counter()
+            relabel_rewards(reward_model, rollout, running_return)
+            t3 = time.perf_counter()
+            ppo_stats = ppo_update(policy, policy_optimizer, rollout, hp)
+            t4 = time.perf_counter()
+
+            done_iterations = iteration + 1
+            env_steps = done_iterations * steps_per_iteration
+            recent = (recent + collector.episodes.pop())[-100:]
+            record: dict[str, Any] = {
+                "env_steps": env_steps,
+                "iteration": done_iterations,
+                "wall_time_s": round(time.perf_counter() - start, 2),
+                "env_steps_per_s": round(steps_per_iteration / (t4 - t0), 1),
+                "time_rollout_s": round(t1 - t0, 4),
+                "time_discriminator_s": round(t2 - t1, 4),
+                "time_relabel_s": round(t3 - t2, 4),
+                "time_ppo_s": round(t4 - t3, 4),
+                "lr": policy_optimizer.param_groups[0]["lr"],
+                "reward_mean": rollout.rewards.mean().item(),
+                "train_success_rate": _mean([e["success"] for e in recent]),
+                "train_episode_length": _mean([e["length"] for e in recent]),
+                "train_env_return": _mean([e["return"] for e in recent]),
+                **disc_stats,
+                **ppo_stats,
+            }
+            if eval_every and done_iterations % eval_every == 0 and done_iterations < n_iterations:
+                last_eval = _eval_record(run_evaluation(policy, task, cfg), env_steps)
+                record.update({f"eval_{k}": v for k, v in last_eval.items() if k != "env_steps"})
+            metrics.write(record)
+            if writer is not None:
+                for key, value in record.items():
+                    if isinstance(value, int | float):
+                        writer.add_scalar(key, value, env_steps)
+            bar.update(steps_per_iteration)
+            bar.set_postfix(
+                fps=f"{record['env_steps_per_s']:.0f}",
+                success="-" if record["train_success_rate"] is None else f"{record['train_success_rate']:.2f}",
+                eval=f"{last_eval['pc_success']:.1f}%" if last_eval else "-",
+                refresh=False,
+            )
+            if done_iterations % save_every == 0 and done_iterations < n_iterations:
+                checkpoint_path = save(done_iterations, time.perf_counter() - start)
+
+        final_eval = run_evaluation(policy, task, cfg)
+        last_eval = _eval_record(final_eval, n_iterations * steps_per_iteration)
+        metrics.write({"env_steps": n_iterations * steps_per_iteration, "iteration": n_iterations, "final": True,
+                       **{f"eval_{k}": v for k, v in last_eval.items() if k != "env_steps"}})
+        checkpoint_path = save(n_iterations, time.perf_counter() - start)
+        (checkpoint_path / "eval_info.json").write_text(json.dumps(final_eval, indent=2))
+    finally:
+        bar.close()
+        metrics.close()
+        envs.close()
+        if writer is not None:
+            writer.close()
+    return TrainResult(run_dir, checkpoint_path, n_iterations * steps_per_iteration, final_eval)
+
+
+def _eval_record(eval_info: dict[str, Any], env_steps: int) -> dict[str, Any]:
+    overall = eval_info["overall"]
+    return {"env_steps": env_steps, "pc_success": overall["pc_success"], "avg_sum_reward": overall["avg_sum_reward"],
+            "n_episodes": overall["n_episodes"]}
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(sum(values) / len(values)) if values else None
+
+
+def _tensorboard_writer(run_dir: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError as e:  # tensorboard is optional
+        raise ImportError("--tensorboard=true needs the tensorboard package (pip install tensorboard)") from e
+    return SummaryWriter(str(run_dir / "tensorboard"))

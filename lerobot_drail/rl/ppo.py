@@ -1,0 +1,145 @@
+"""PPO: generalised advantage estimation, the clipped losses and the update (CleanRL-style)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
+from lerobot_drail.rl.rollout import Rollout
+
+
+@dataclass
+class PPOHyperparameters:
+    """The PPO settings of the paper (method-facts section 3); the learning rate and Adam eps
+    are the policy config's `optimizer_lr` / `optimizer_eps`."""
+
+    n_envs: int = 32
+    n_steps: int = 128
+    n_epochs: int = 5
+    n_minibatches: int = 32
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    clip_value_loss: bool = True
+    value_coef: float = 0.5
+    entropy_coef: float = 1e-4
+    max_grad_norm: float = 0.5
+    normalize_advantages: bool = True
+    linear_lr_decay: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("n_envs", "n_steps", "n_epochs", "n_minibatches"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"ppo.{name} must be positive, got {getattr(self, name)}")
+        if (self.n_envs * self.n_steps) % self.n_minibatches:
+            raise ValueError(
+                f"ppo.n_minibatches ({self.n_minibatches}) must divide n_envs * n_steps ({self.n_envs * self.n_steps})"
+            )
+
+
+def compute_gae(
+    rewards: torch.Tensor,
+    values: torch.Tensor,
+    done: torch.Tensor,
+    bootstrap: torch.Tensor,
+    last_value: torch.Tensor,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Advantages and returns, both (T, N).
+
+    `done[t]` ends the episode after step t; `bootstrap[t]` = V(final obs) for steps truncated
+    by the time limit (0 elsewhere), so a truncated step still sees gamma * V(s_T).
+    """
+    n_steps = rewards.shape[0]
+    advantages = torch.zeros_like(rewards)
+    gae = torch.zeros_like(last_value)
+    rewards = rewards + gamma * bootstrap
+    for t in reversed(range(n_steps)):
+        next_value = last_value if t == n_steps - 1 else values[t + 1]
+        not_done = 1.0 - done[t]
+        delta = rewards[t] + gamma * next_value * not_done - values[t]
+        gae = delta + gamma * gae_lambda * not_done * gae
+        advantages[t] = gae
+    return advantages, advantages + values
+
+
+def ppo_loss(
+    policy: PPOPolicy,
+    obs: torch.Tensor,
+    actions: torch.Tensor,
+    old_log_probs: torch.Tensor,
+    old_values: torch.Tensor,
+    advantages: torch.Tensor,
+    returns: torch.Tensor,
+    hp: PPOHyperparameters,
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Clipped surrogate + (clipped) value loss - entropy bonus for one minibatch.
+
+    Only the loss terms are returned as statistics: the update loop is dominated by per-op
+    overhead, so diagnostics are computed once after the update (`update_diagnostics`)."""
+    mean, values = policy.forward_normalized(obs)
+    log_probs = policy.log_prob(mean, actions)
+    log_ratio = log_probs - old_log_probs
+    ratio = log_ratio.exp()
+    policy_loss = torch.max(-advantages * ratio, -advantages * ratio.clamp(1 - hp.clip_range, 1 + hp.clip_range)).mean()
+    if hp.clip_value_loss:
+        clipped = old_values + (values - old_values).clamp(-hp.clip_range, hp.clip_range)
+        value_loss = 0.5 * torch.max((values - returns).square(), (clipped - returns).square()).mean()
+    else:
+        value_loss = 0.5 * (values - returns).square().mean()
+    entropy = policy.entropy()
+    loss = policy_loss + hp.value_coef * value_loss - hp.entropy_coef * entropy
+    return loss, {"policy_loss": policy_loss.detach(), "value_loss": value_loss.detach()}
+
+
+def ppo_update(
+    policy: PPOPolicy, optimizer: torch.optim.Optimizer, rollout: Rollout, hp: PPOHyperparameters
+) -> dict[str, float]:
+    """GAE on the rollout's (relabelled) rewards, then n_epochs x n_minibatches PPO steps."""
+    advantages, returns = compute_gae(
+        rollout.rewards, rollout.values, rollout.done, rollout.bootstrap, rollout.last_value, hp.gamma, hp.gae_lambda
+    )
+    obs, actions = rollout.flat("obs"), rollout.flat("actions")
+    old_log_probs, old_values = rollout.flat("log_probs"), rollout.flat("values")
+    advantages, returns = advantages.reshape(-1), returns.reshape(-1)
+    if hp.normalize_advantages:
+        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+    batch = obs.shape[0]
+    minibatch = batch // hp.n_minibatches
+    params = [p for p in policy.parameters() if p.requires_grad]
+    totals: dict[str, torch.Tensor] = {}
+    for _ in range(hp.n_epochs):
+        order = torch.randperm(batch)
+        for start in range(0, batch, minibatch):
+            idx = order[start : start + minibatch]
+            loss, stats = ppo_loss(
+                policy, obs[idx], actions[idx], old_log_probs[idx], old_values[idx], advantages[idx], returns[idx], hp
+            )
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, hp.max_grad_norm, foreach=True)
+            optimizer.step()
+            for key, value in stats.items():
+                totals[key] = totals.get(key, 0.0) + value
+    n_updates = hp.n_epochs * hp.n_minibatches
+    stats = {key: float(value) / n_updates for key, value in totals.items()}
+    return stats | update_diagnostics(policy, obs, actions, old_log_probs, hp.clip_range)
+
+
+@torch.no_grad()
+def update_diagnostics(
+    policy: PPOPolicy, obs: torch.Tensor, actions: torch.Tensor, old_log_probs: torch.Tensor, clip_range: float
+) -> dict[str, float]:
+    """KL to the rollout policy and the fraction of clipped ratios, over the whole batch."""
+    mean, _ = policy.forward_normalized(obs)
+    log_ratio = policy.log_prob(mean, actions) - old_log_probs
+    ratio = log_ratio.exp()
+    return {
+        "approx_kl": ((ratio - 1) - log_ratio).mean().item(),
+        "clip_frac": ((ratio - 1).abs() > clip_range).float().mean().item(),
+        "entropy": policy.entropy().item(),
+        "action_std": policy.log_std.exp().mean().item(),
+    }

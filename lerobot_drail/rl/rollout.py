@@ -1,0 +1,156 @@
+"""The one rollout buffer and the collector that fills it from a `BatchedEnv`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
+from lerobot_drail.tasks.base import BatchedEnv
+
+
+@dataclass
+class Rollout:
+    """n_steps x n_envs transitions, preallocated once and refilled every iteration.
+
+    `obs` are normalised with the running statistics of the moment they were collected (what
+    the policy saw). `actions` are the sampled Gaussian actions (for PPO's likelihood ratio),
+    `env_actions` the clipped actions the env executed (what the discriminator judges).
+    `done` marks the last transition of an episode; `bootstrap` holds V(final observation)
+    where the episode was truncated by the time limit, so returns are bootstrapped there.
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    env_actions: torch.Tensor
+    log_probs: torch.Tensor
+    values: torch.Tensor
+    rewards: torch.Tensor
+    env_rewards: torch.Tensor
+    done: torch.Tensor
+    bootstrap: torch.Tensor
+    last_value: torch.Tensor
+
+    @classmethod
+    def allocate(cls, n_steps: int, n_envs: int, obs_dim: int, action_dim: int) -> Rollout:
+        def zeros(*shape: int) -> torch.Tensor:
+            return torch.zeros(*shape, dtype=torch.float32)
+
+        return cls(
+            obs=zeros(n_steps, n_envs, obs_dim),
+            actions=zeros(n_steps, n_envs, action_dim),
+            env_actions=zeros(n_steps, n_envs, action_dim),
+            log_probs=zeros(n_steps, n_envs),
+            values=zeros(n_steps, n_envs),
+            rewards=zeros(n_steps, n_envs),
+            env_rewards=zeros(n_steps, n_envs),
+            done=zeros(n_steps, n_envs),
+            bootstrap=zeros(n_steps, n_envs),
+            last_value=zeros(n_envs),
+        )
+
+    @property
+    def n_steps(self) -> int:
+        return self.obs.shape[0]
+
+    @property
+    def n_envs(self) -> int:
+        return self.obs.shape[1]
+
+    def flat(self, name: str) -> torch.Tensor:
+        """A field with the (step, env) dims merged."""
+        value = getattr(self, name)
+        return value.reshape(-1, *value.shape[2:])
+
+
+@dataclass
+class EpisodeStats:
+    """Running per-env accumulators and the episodes completed since the last `pop`."""
+
+    n_envs: int
+    returns: np.ndarray = field(init=False)
+    lengths: np.ndarray = field(init=False)
+    successes: np.ndarray = field(init=False)
+    completed: list[dict[str, float]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.returns = np.zeros(self.n_envs)
+        self.lengths = np.zeros(self.n_envs, dtype=np.int64)
+        self.successes = np.zeros(self.n_envs, dtype=bool)
+
+    def update(self, reward: np.ndarray, success: np.ndarray, finished: np.ndarray) -> None:
+        self.returns += reward
+        self.lengths += 1
+        self.successes |= success
+        for i in np.flatnonzero(finished):
+            self.completed.append(
+                {"return": float(self.returns[i]), "length": int(self.lengths[i]), "success": bool(self.successes[i])}
+            )
+            self.returns[i], self.lengths[i], self.successes[i] = 0.0, 0, False
+
+    def pop(self) -> list[dict[str, float]]:
+        done, self.completed = self.completed, []
+        return done
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"returns": self.returns.tolist(), "lengths": self.lengths.tolist(), "successes": self.successes.tolist()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.returns = np.asarray(state["returns"], dtype=np.float64)
+        self.lengths = np.asarray(state["lengths"], dtype=np.int64)
+        self.successes = np.asarray(state["successes"], dtype=bool)
+
+
+class RolloutCollector:
+    """Steps the policy in the batched env for `n_steps`, one batched forward per step.
+
+    The policy's running observation normaliser is updated with every observation it acts on.
+    """
+
+    def __init__(self, envs: BatchedEnv, policy: PPOPolicy, n_steps: int, seed: int):
+        self.envs = envs
+        self.policy = policy
+        obs_dim = envs.single_observation_space.shape[0]
+        action_dim = envs.single_action_space.shape[0]
+        self.rollout = Rollout.allocate(n_steps, envs.num_envs, obs_dim, action_dim)
+        self.action_low = torch.as_tensor(envs.single_action_space.low, dtype=torch.float32)
+        self.action_high = torch.as_tensor(envs.single_action_space.high, dtype=torch.float32)
+        self.obs = torch.from_numpy(envs.reset(seed=seed))
+        self.episodes = EpisodeStats(envs.num_envs)
+
+    @torch.no_grad()
+    def collect(self) -> Rollout:
+        ro, policy, normalizer = self.rollout, self.policy, self.policy.obs_normalizer
+        for step in range(ro.n_steps):
+            normalizer.update(self.obs)
+            obs_n = normalizer.normalize(self.obs)
+            action, log_prob, value = policy.sample_normalized(obs_n)
+            env_action = torch.maximum(torch.minimum(action, self.action_high), self.action_low)
+            result = self.envs.step(env_action.numpy())
+            finished = result.terminated | result.truncated
+            ro.obs[step] = obs_n
+            ro.actions[step] = action
+            ro.env_actions[step] = env_action
+            ro.log_probs[step] = log_prob
+            ro.values[step] = value
+            ro.env_rewards[step] = torch.from_numpy(result.reward)
+            ro.done[step] = torch.from_numpy(finished)
+            ro.bootstrap[step] = 0.0
+            if result.truncated.any():
+                idx = torch.from_numpy(np.flatnonzero(result.truncated))
+                final_obs = normalizer.normalize(torch.from_numpy(result.final_obs[idx.numpy()]))
+                ro.bootstrap[step, idx] = policy.forward_normalized(final_obs)[1]
+            self.episodes.update(result.reward, result.success, finished)
+            self.obs = torch.from_numpy(result.obs)
+        ro.last_value = policy.forward_normalized(normalizer.normalize(self.obs))[1]
+        return ro
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"envs": self.envs.get_state(), "episodes": self.episodes.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.obs = torch.from_numpy(self.envs.set_state(state["envs"]))
+        self.episodes.load_state_dict(state["episodes"])

@@ -1,0 +1,103 @@
+"""Shared entry-point plumbing of the `lerobot-drail-*` commands.
+
+`cli_entry` turns a `@parser.wrap()`-decorated function into a console-script `main` that
+prints expected failures as one `error: ...` line on stderr (no traceback) and exits non-zero:
+2 for bad input (config values, paths, parse errors), 1 for a `CommandError`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+from functools import wraps
+from typing import Any
+
+from draccus.utils import DraccusException
+
+USAGE_EXIT_CODE = 2
+
+
+class CommandError(Exception):
+    """An expected failure that is not the user's input (exit code 1, no traceback)."""
+
+    exit_code = 1
+
+
+# Errors that mean "the input was wrong": config values, paths, unknown names, parse errors.
+INPUT_ERRORS: tuple[type[BaseException], ...] = (
+    ValueError,  # includes UnknownTaskError, DatasetError
+    FileExistsError,
+    FileNotFoundError,
+    NotADirectoryError,
+    KeyError,  # e.g. draccus' unknown `--x.type=` choice
+    DraccusException,  # config-file and value parse errors
+)
+
+
+def import_task_modules() -> None:
+    """Imports the task modules so that they register themselves."""
+    importlib.import_module("lerobot_drail.tasks")
+    importlib.import_module("lerobot_drail.tasks.maze")
+
+
+def error_message(exc: BaseException) -> str:
+    """One line describing `exc` (KeyError's repr quotes are dropped)."""
+    if isinstance(exc, KeyError) and len(exc.args) == 1:
+        msg = str(exc.args[0])
+    else:
+        msg = str(exc) or type(exc).__name__
+    return " ".join(msg.split())
+
+
+def fail(msg: str, exit_code: int = USAGE_EXIT_CODE) -> None:
+    """Print `error: msg` on stderr and exit."""
+    print(f"error: {' '.join(msg.split())}", file=sys.stderr)
+    raise SystemExit(exit_code)
+
+
+def run_cli(fn: Callable[..., Any], argv: Sequence[str] | None = None, prog: str | None = None) -> None:
+    """Run a `@parser.wrap()` function on `argv` (default: `sys.argv[1:]`) with CLI error handling."""
+    saved_argv = sys.argv
+    if argv is not None:
+        program = prog or (saved_argv[0] if saved_argv else "lerobot-drail")
+        sys.argv = [program, *argv]
+    try:
+        fn()
+    except CommandError as e:
+        fail(error_message(e), e.exit_code)
+    except INPUT_ERRORS as e:
+        fail(error_message(e))
+    except SystemExit as e:
+        # LeRobot's parser prints its own `error: ...` line for a value it cannot decode and
+        # exits 1; bad input exits 2 here (argparse's own usage errors already do).
+        if e.code == 1 and _raised_in_module(e, "lerobot.configs.parser"):
+            raise SystemExit(USAGE_EXIT_CODE) from None
+        raise
+    finally:
+        sys.argv = saved_argv
+
+
+def _raised_in_module(exc: BaseException, module: str) -> bool:
+    tb = exc.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb.tb_frame.f_globals.get("__name__") == module
+
+
+def cli_entry(fn: Callable[..., Any]) -> Callable[..., None]:
+    """Decorator: `main()` for the console script, `main(argv)` for tests, `main(cfg)` from code.
+
+    Stack it above `@parser.wrap()`.
+    """
+
+    @wraps(fn)
+    def main(argv: Sequence[str] | Any | None = None) -> None:
+        if argv is None or (isinstance(argv, Sequence) and not isinstance(argv, str)):
+            run_cli(fn, argv)
+        else:
+            run_cli(lambda: fn(argv))
+
+    return main

@@ -1,0 +1,126 @@
+"""`lerobot-drail-convert`: record a task's scripted-expert demonstrations as a LeRobotDataset.
+
+Examples:
+
+    lerobot-drail-convert --task=maze
+    lerobot-drail-convert --task=maze --coverage=0.25 --repo_id=me/maze_expert_cov25 --overwrite=true
+    lerobot-drail-convert --config_path=convert.yaml --n_episodes=50
+
+The dataset goes to `--root` (default `$HF_LEROBOT_HOME/<repo_id>`, i.e.
+`~/.cache/huggingface/lerobot/<repo_id>`, where `LeRobotDataset(repo_id)` and `lerobot-train
+--dataset.repo_id=<repo_id>` find it without a root).
+"""
+
+# No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
+# real annotation of the wrapped function's first argument.
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+from lerobot.configs import parser
+
+from lerobot_drail.scripts._cli import CommandError, cli_entry, import_task_modules
+from lerobot_drail.tasks.registry import TaskSpec, get_task
+
+
+@dataclass
+class ConvertConfig:
+    """Options of `lerobot-drail-convert`."""
+
+    # Task name (see lerobot_drail.tasks).
+    task: str = "maze"
+    # Dataset repo id; default lerobot_drail/<task>_expert.
+    repo_id: str | None = None
+    # Output folder; default $HF_LEROBOT_HOME/<repo_id>.
+    root: str | None = None
+    # Successful episodes to keep; default the task's (100 for maze).
+    n_episodes: int | None = None
+    # Episode k is reset with seed + k; the expert's noise is seeded with seed.
+    seed: int = 0
+    # Maze only: fraction of the 26 cells used as start/goal, in (0, 1]; default 0.5.
+    coverage: float | None = None
+    # Std of the expert's Gaussian action noise; default the expert's (0.5 for maze).
+    action_noise: float | None = None
+    # Replace an existing dataset at root (only once the new one is complete).
+    overwrite: bool = False
+
+
+def resolve_repo_id(cfg: ConvertConfig) -> str:
+    return cfg.repo_id or f"lerobot_drail/{cfg.task}_expert"
+
+
+def resolve_root(cfg: ConvertConfig) -> Path:
+    if cfg.root:
+        return Path(cfg.root).expanduser()
+    from lerobot.utils.constants import HF_LEROBOT_HOME
+
+    return HF_LEROBOT_HOME / resolve_repo_id(cfg)
+
+
+def load_task(name: str) -> TaskSpec:
+    """Looks `name` up after importing the task modules (which register themselves)."""
+    import_task_modules()
+    return get_task(name)
+
+
+def validate(cfg: ConvertConfig, task: TaskSpec) -> None:
+    """Raises ValueError for option values that cannot work; nothing is written before this."""
+    if cfg.n_episodes is not None and cfg.n_episodes <= 0:
+        raise ValueError(f"--n_episodes must be positive, got {cfg.n_episodes}")
+    if cfg.coverage is not None:
+        if "coverage" not in task.record_options:
+            raise ValueError(f"--coverage applies to the maze task only, not to {task.name}")
+        if not 0 < cfg.coverage <= 1:
+            raise ValueError(f"--coverage must be in (0, 1], got {cfg.coverage}")
+    if cfg.action_noise is not None and cfg.action_noise < 0:
+        raise ValueError(f"--action_noise must be >= 0, got {cfg.action_noise}")
+    if task.make_expert is None:
+        raise ValueError(f"task {task.name} has no scripted expert")
+
+
+@parser.wrap()
+def convert(cfg: ConvertConfig) -> None:
+    """Records the dataset described by `cfg` and prints a short summary."""
+    from lerobot_drail.data.record import ExpertFailedError, record_expert_dataset
+
+    task = load_task(cfg.task)
+    validate(cfg, task)
+    repo_id, root = resolve_repo_id(cfg), resolve_root(cfg)
+    if root.exists() and not cfg.overwrite:
+        raise FileExistsError(f"{root} already exists; pass --overwrite=true to replace it")
+    options = {} if cfg.coverage is None else {"coverage": cfg.coverage}
+    expert_kwargs = {} if cfg.action_noise is None else {"action_noise": cfg.action_noise}
+    # LeRobot logs a long warning at import when torchcodec cannot load; it only matters for videos.
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    print(f"recording {task.name} expert demonstrations into {root} ...", flush=True)
+    try:
+        summary = record_expert_dataset(
+            task,
+            root,
+            repo_id,
+            n_episodes=cfg.n_episodes,
+            seed=cfg.seed,
+            options=options,
+            expert_kwargs=expert_kwargs,
+            overwrite=cfg.overwrite,
+        )
+    except ExpertFailedError as e:
+        raise CommandError(str(e)) from e
+    opts = ", ".join(f"{k}={v}" for k, v in summary.options.items()) or "defaults"
+    print(
+        f"wrote {summary.root}\n"
+        f"  repo_id: {summary.repo_id}  ({opts}, seed {summary.seed})\n"
+        f"  episodes: {summary.n_episodes}  frames: {summary.n_frames}\n"
+        f"  expert success rate: {summary.expert_success_rate:.3f} ({summary.attempts} attempts)\n"
+        f"load it with:\n"
+        f"  from lerobot_drail.data.load import load_expert_transitions\n"
+        f"  data = load_expert_transitions({str(summary.root)!r})\n"
+        f"  # or: LeRobotDataset({summary.repo_id!r}, root={str(summary.root)!r})"
+    )
+
+
+main = cli_entry(convert)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,203 @@
+"""`lerobot-drail-eval`: success rate and return of a checkpoint on its task.
+
+Examples:
+
+    lerobot-drail-eval --policy.path=outputs/train/maze_drail/checkpoints/last
+    lerobot-drail-eval --policy.path=me/maze_drail --task=maze --n_episodes=20 --n_videos=2
+    lerobot-drail-eval --config_path=eval.yaml --seed=2000
+
+`--policy.path` is a run folder, `<run>/checkpoints/<step|last>[/pretrained_model]`, a repo id
+in the local hub (`--hub_dir`, `$LEROBOT_DRAIL_HUB`) or a Hugging Face Hub repo id. The task
+defaults to the one recorded in the checkpoint. Writes `<output_dir>/eval_info.json` (LeRobot's
+eval_info schema plus `per_episode` and `eval_settings`) and, for a local run checkpoint, a
+copy at `<run>/checkpoints/<step>/eval_info.json` for `lerobot-drail-push`.
+"""
+
+# No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
+# real annotation of the wrapped function's first argument.
+import datetime as dt
+import json
+import logging
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lerobot.configs import parser
+
+from lerobot_drail.scripts._cli import cli_entry
+
+# MuJoCo's offscreen renderer reads this when the first renderer is created (videos).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+@dataclass
+class PolicyRef:
+    """Which policy to evaluate, as in `lerobot-eval --policy.path=... --policy.device=...`."""
+
+    # Checkpoint folder or hub repo id (required).
+    path: str = ""
+    # Torch device to run the policy on.
+    device: str = "cpu"
+
+
+@dataclass
+class EvalCommandConfig:
+    """Options of `lerobot-drail-eval`."""
+
+    policy: PolicyRef = field(default_factory=PolicyRef)
+    # Task name; default the task recorded in the checkpoint.
+    task: str | None = None
+    n_episodes: int = 100
+    # Envs stepped together (one batched policy call per step); results do not depend on it
+    # for a deterministic policy.
+    n_envs: int = 10
+    # Episode i uses env seed `seed + i`.
+    seed: int = 1000
+    # Task option overrides, e.g. --options='{coverage: 0.5}' (default: the task's train options).
+    options: dict[str, Any] = field(default_factory=dict)
+    # Default outputs/eval/<date>/<time>_<task>_<policy type>.
+    output_dir: str | None = None
+    # Record mp4s of the first n_videos episodes into <output_dir>/videos.
+    n_videos: int = 0
+    # Local hub folder used to resolve repo ids (default $LEROBOT_DRAIL_HUB or ~/.cache/lerobot_drail/hub).
+    hub_dir: str | None = None
+    # Copy eval_info.json next to a local run checkpoint.
+    save_to_checkpoint: bool = True
+
+
+def resolve_task(cfg_task: str | None, trained_task: str | None, checkpoint: str):
+    """The task to evaluate on: `--task`, else the checkpoint's; both must agree."""
+    from lerobot_drail.tasks import get_task
+
+    if cfg_task:
+        get_task(cfg_task)  # unknown task -> UnknownTaskError
+    if cfg_task and trained_task and cfg_task != trained_task:
+        raise ValueError(
+            f"--task={cfg_task} contradicts checkpoint {checkpoint}, which was trained on task {trained_task}"
+        )
+    name = cfg_task or trained_task
+    if not name:
+        raise ValueError(
+            f"checkpoint {checkpoint} records no task (no 'task' in training_summary.json or "
+            "train_config.json); pass --task=<name>"
+        )
+    return get_task(name)
+
+
+def validate(cfg: EvalCommandConfig) -> None:
+    """Raises ValueError for option values that cannot work; nothing is written before this."""
+    if not cfg.policy.path:
+        raise ValueError("--policy.path is required (a checkpoint folder or a hub repo id)")
+    for name in ("n_episodes", "n_envs"):
+        if getattr(cfg, name) < 1:
+            raise ValueError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.n_videos < 0:
+        raise ValueError(f"--n_videos must be >= 0, got {cfg.n_videos}")
+
+
+def check_options(task, options: dict[str, Any]) -> None:
+    unknown = sorted(set(options) - set(task.train_options) - set(task.record_options))
+    if unknown:
+        known = sorted(set(task.train_options) | set(task.record_options)) or ["(none)"]
+        raise ValueError(
+            f"unknown option(s) {', '.join(unknown)} for task {task.name}; known: {', '.join(known)}"
+        )
+
+
+def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
+    """Writes `path` via a temp file in the same folder + rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=2)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def default_output_dir(task_name: str, policy_type: str) -> Path:
+    now = dt.datetime.now()
+    return Path("outputs/eval") / f"{now:%Y-%m-%d}" / f"{now:%H-%M-%S}_{task_name}_{policy_type}"
+
+
+@parser.wrap()
+def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
+    """Evaluates the checkpoint described by `cfg`, writes eval_info.json, prints a summary."""
+    from lerobot_drail.evaluation import check_policy_task, evaluate_policy, load_policy
+    from lerobot_drail.hub import read_training_summary, recorded_task, resolve_checkpoint, resolve_pretrained
+
+    validate(cfg)
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    folder = resolve_pretrained(cfg.policy.path, hub_dir=cfg.hub_dir)
+    ckpt = resolve_checkpoint(folder)
+    trained_task = recorded_task(ckpt.pretrained_dir)
+    task = resolve_task(cfg.task, trained_task, cfg.policy.path)
+    check_options(task, cfg.options)
+    if cfg.output_dir and Path(cfg.output_dir).exists() and not Path(cfg.output_dir).is_dir():
+        raise NotADirectoryError(f"--output_dir={cfg.output_dir} exists and is not a folder")
+
+    policy, pre, post, checkpoint_dir = load_policy(folder, device=cfg.policy.device)
+    check_policy_task(policy, task, cfg.policy.path, trained_task)
+    policy_type = policy.config.type
+    out = Path(cfg.output_dir) if cfg.output_dir else default_output_dir(task.name, policy_type)
+
+    summary = read_training_summary(ckpt.pretrained_dir)
+    print(
+        f"evaluating {cfg.policy.path} ({policy_type}) on {task.name} ({task.gym_id}): "
+        f"{cfg.n_episodes} episodes, seeds {cfg.seed}..{cfg.seed + cfg.n_episodes - 1}, {cfg.n_envs} envs",
+        flush=True,
+    )
+    info = evaluate_policy(
+        policy,
+        task,
+        n_episodes=cfg.n_episodes,
+        seed=cfg.seed,
+        n_envs=cfg.n_envs,
+        options=cfg.options,
+        preprocessor=pre,
+        postprocessor=post,
+        video_dir=out / "videos" if cfg.n_videos else None,
+        n_videos=cfg.n_videos,
+        progress=True,
+    )
+    info["eval_settings"].update(
+        policy_path=str(cfg.policy.path),
+        checkpoint_dir=str(checkpoint_dir),
+        env_steps=summary.get("env_steps"),
+        method=summary.get("method"),
+    )
+    eval_path = out / "eval_info.json"
+    write_json_atomic(eval_path, info)
+    copy_path = None
+    if cfg.save_to_checkpoint and ckpt.is_run_checkpoint:
+        copy_path = ckpt.eval_info_path
+        write_json_atomic(copy_path, info)
+
+    overall = info["overall"]
+    n_success = sum(info["per_task"][0]["metrics"]["successes"])
+    success = f"{overall['pc_success']:.1f}% ({n_success}/{overall['n_episodes']})"
+    if not task.success_metric:
+        success += " (not a success-based task: judge it by its return)"
+    lines = [
+        f"success rate: {success}",
+        f"avg return:   {overall['avg_sum_reward']:.3f}",
+        f"time:         {overall['eval_s']:.1f}s ({overall['n_episodes'] / max(overall['eval_s'], 1e-9):.1f} episodes/s)",
+        f"eval_info:    {eval_path}",
+    ]
+    if copy_path is not None:
+        lines.append(f"copied to:    {copy_path}")
+    if overall["video_paths"]:
+        lines.append(f"videos:       {out / 'videos'} ({len(overall['video_paths'])} mp4)")
+    print("\n".join(lines))
+    return info
+
+
+main = cli_entry(evaluate)
+
+
+if __name__ == "__main__":
+    main()

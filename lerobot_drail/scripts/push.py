@@ -1,0 +1,131 @@
+"""`lerobot-drail-push`: publish an evaluated checkpoint with a model card.
+
+Examples:
+
+    lerobot-drail-push --checkpoint=outputs/train/maze_drail/checkpoints/last --repo_id=me/maze_drail
+    lerobot-drail-push --checkpoint=... --repo_id=me/maze_drail --hub=hf --private=true
+
+The repo gets the policy files at its root, `reward_model/`, `eval_info.json` and a README.md
+whose `model-index` carries the success rate. `--hub=local` (default) writes
+`<hub_dir>/<repo_id>/` (default `$LEROBOT_DRAIL_HUB` or `~/.cache/lerobot_drail/hub`);
+`--hub=hf` uploads to the Hugging Face Hub. Run `lerobot-drail-eval` on the checkpoint first.
+"""
+
+# No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
+# real annotation of the wrapped function's first argument.
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from lerobot.configs import parser
+
+from lerobot_drail.scripts._cli import CommandError, cli_entry
+
+
+@dataclass
+class PushCommandConfig:
+    """Options of `lerobot-drail-push`."""
+
+    # Run folder or `<run>/checkpoints/<step|last>[/pretrained_model]` (required).
+    checkpoint: str = ""
+    # Target repo, `user/name` (required).
+    repo_id: str = ""
+    # eval_info.json to publish; default <run>/checkpoints/<step>/eval_info.json (written by lerobot-drail-eval).
+    eval_info: str | None = None
+    # "local" (a folder hub) or "hf" (the Hugging Face Hub).
+    hub: str = "local"
+    # Local hub folder; default $LEROBOT_DRAIL_HUB or ~/.cache/lerobot_drail/hub.
+    hub_dir: str | None = None
+    # Hugging Face Hub only: create the repo as private.
+    private: bool = False
+
+
+def load_eval_info(cfg: PushCommandConfig, default_path: Path) -> tuple[dict, Path]:
+    path = Path(cfg.eval_info).expanduser() if cfg.eval_info else default_path
+    if not path.is_file():
+        if cfg.eval_info:
+            raise FileNotFoundError(f"--eval_info={cfg.eval_info} does not exist")
+        raise FileNotFoundError(
+            f"no eval_info.json for checkpoint {cfg.checkpoint} (looked for {path}); run "
+            f"lerobot-drail-eval --policy.path={cfg.checkpoint} first, or pass --eval_info=<file>"
+        )
+    try:
+        info = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path} is not valid JSON: {e}") from e
+    if not isinstance(info, dict) or "overall" not in info:
+        raise ValueError(f"{path} is not an eval_info.json (no 'overall' block)")
+    return info, path
+
+
+@parser.wrap()
+def push(cfg: PushCommandConfig) -> str:
+    """Publishes the checkpoint described by `cfg` and prints where it went."""
+    from lerobot_drail.hub import (
+        HUBS,
+        HubError,
+        local_hub_dir,
+        publish_checkpoint,
+        recorded_task,
+        resolve_checkpoint,
+        validate_repo_id,
+    )
+    from lerobot_drail.tasks import UnknownTaskError, get_task
+
+    if not cfg.checkpoint:
+        raise ValueError("--checkpoint is required")
+    if not cfg.repo_id:
+        raise ValueError("--repo_id is required (user/name)")
+    if cfg.hub not in HUBS:
+        raise ValueError(f"unknown hub {cfg.hub!r}; use --hub=local or --hub=hf")
+    validate_repo_id(cfg.repo_id)
+    ckpt = resolve_checkpoint(cfg.checkpoint)
+    info, info_path = load_eval_info(cfg, ckpt.eval_info_path)
+    try:
+        location = publish_checkpoint(
+            cfg.checkpoint,
+            cfg.repo_id,
+            info,
+            hub=cfg.hub,
+            hub_dir=cfg.hub_dir,
+            private=cfg.private,
+        )
+    except HubError as e:
+        raise CommandError(str(e)) from e
+
+    try:
+        env_type = get_task(recorded_task(ckpt.pretrained_dir) or "").env_type
+    except UnknownTaskError:
+        env_type = "<env type>"
+    pc = info["overall"].get("pc_success")
+    where = "local hub" if cfg.hub == "local" else "Hugging Face Hub"
+    lines = [
+        f"published {cfg.checkpoint} as {cfg.repo_id} on the {where}: {location}",
+        f"  eval_info: {info_path}" + ("" if pc is None else f" (success rate {pc:.1f}%)"),
+        "load it with:",
+    ]
+    if cfg.hub == "local":
+        hub = local_hub_dir(cfg.hub_dir)
+        env = "" if cfg.hub_dir is None else f"LEROBOT_DRAIL_HUB={hub} "
+        lines += [
+            f"  {env}lerobot-drail-eval --policy.path={cfg.repo_id}",
+            f"  MUJOCO_GL=egl lerobot-eval --policy.path={location} --env.type={env_type} --policy.device=cpu",
+            "  from lerobot_drail.evaluation import load_policy; "
+            f"policy, pre, post, _ = load_policy({cfg.repo_id!r}"
+            + ("" if cfg.hub_dir is None else f", hub_dir={str(hub)!r}")
+            + ")",
+        ]
+    else:
+        lines += [
+            f"  lerobot-drail-eval --policy.path={cfg.repo_id}",
+            f"  MUJOCO_GL=egl lerobot-eval --policy.path={cfg.repo_id} --env.type={env_type} --policy.device=cpu",
+        ]
+    print("\n".join(lines))
+    return location
+
+
+main = cli_entry(push)
+
+
+if __name__ == "__main__":
+    main()

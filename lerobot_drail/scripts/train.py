@@ -1,0 +1,37 @@
+"""`lerobot-drail-train`: adversarial imitation learning (DRAIL and baselines) with PPO.
+
+    lerobot-drail-train --config_path=configs/maze/drail.yaml [--total_env_steps=...] [--seed=...]
+    lerobot-drail-train --config_path=configs/maze/drail.yaml --output_dir=<run> --resume=true
+"""
+
+from __future__ import annotations
+
+import logging
+
+from lerobot.configs import parser
+
+from lerobot_drail.configs import TrainConfig
+from lerobot_drail.scripts._cli import cli_entry
+
+
+@parser.wrap()
+def _train(cfg: TrainConfig) -> None:
+    from lerobot_drail.rl.adversarial import train
+
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    result = train(cfg)
+    overall = result.final_eval["overall"] if result.final_eval else None
+    print(f"run folder:  {result.run_dir}")
+    print(f"checkpoint:  {result.checkpoint}")
+    print(f"metrics:     {result.run_dir / 'metrics.jsonl'}")
+    if overall is not None:
+        print(
+            f"final evaluation: success {overall['pc_success']:.1f}% over {overall['n_episodes']} episodes "
+            f"(avg return {overall['avg_sum_reward']:.3f}) -> {result.checkpoint / 'eval_info.json'}"
+        )
+
+
+main = cli_entry(_train)
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,159 @@
+"""LeRobot glue for every registered task: a gymnasium id and an `EnvConfig` type.
+
+For each `TaskSpec`, importing this module registers
+
+* the gym id `task.gym_id`, whose env is `task.make_env(render_mode, **task.train_options)` wrapped
+  so observations are `{"agent_pos": float32 (obs_dim,)}` (the key LeRobot maps to
+  `observation.state`), and
+* a LeRobot `EnvConfig` subclass registered as `task.env_type`, so that
+  `lerobot-eval --env.type=<env_type>` (and `lerobot-train --env.type=...`) work.
+
+Both are generated from the task registry; a new task only needs its `TaskSpec`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field, make_dataclass
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_drail.tasks.base import TaskEnv
+from lerobot_drail.tasks.registry import TaskSpec, get_task, task_names
+
+STATE_KEY = "agent_pos"
+# Passed by lerobot-eval in `reset(options=...)`; it is not a task option.
+_LEROBOT_RESET_KEYS = ("lerobot_new_rollout",)
+
+
+class AgentPosObservation(gym.ObservationWrapper):
+    """Wraps a `TaskEnv` so its flat observation becomes `{"agent_pos": obs}`.
+
+    `task`, `task_description`, `horizon` and `_max_episode_steps` are plain attributes of the
+    wrapper because LeRobot's vector-env evaluator reads them through `env.call(...)`.
+    """
+
+    def __init__(self, env: TaskEnv):
+        super().__init__(env)
+        inner = env.observation_space
+        self.observation_space = gym.spaces.Dict(
+            {STATE_KEY: gym.spaces.Box(inner.low, inner.high, shape=inner.shape, dtype=np.float32)}
+        )
+        self.task = env.task
+        self.task_description = env.task_description
+        self.horizon = env.horizon
+        self._max_episode_steps = env._max_episode_steps
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options:
+            options = {k: v for k, v in options.items() if k not in _LEROBOT_RESET_KEYS} or None
+        return super().reset(seed=seed, options=options)
+
+    def observation(self, observation: np.ndarray) -> dict[str, np.ndarray]:
+        return {STATE_KEY: np.asarray(observation, dtype=np.float32)}
+
+
+def make_lerobot_env(task_name: str, render_mode: str | None = "rgb_array", **options: Any) -> gym.Env:
+    """Gym entry point: the task env with `train_options` (overridden by `options`), dict obs."""
+    task = get_task(task_name)
+    env = task.make_env(render_mode=render_mode, **{**task.train_options, **options})
+    return AgentPosObservation(env)
+
+
+@dataclass
+class DrailEnvConfig(EnvConfig):
+    """Base of the generated env configs; `task_name` is set per subclass.
+
+    `options` override the task's `train_options` (e.g. `--env.options='{coverage: 0.5}'`).
+    """
+
+    task_name: ClassVar[str] = ""
+    render_mode: str = "rgb_array"
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.task not in (None, self.task_name):
+            raise ValueError(
+                f"env type {self.type!r} is the task {self.task_name!r}; got --env.task={self.task!r}"
+            )
+        self.task = self.task_name
+
+    @property
+    def spec(self) -> TaskSpec:
+        return get_task(self.task_name)
+
+    @property
+    def package_name(self) -> str:
+        return "lerobot_drail"
+
+    @property
+    def gym_id(self) -> str:
+        return self.spec.gym_id
+
+    @property
+    def gym_kwargs(self) -> dict[str, Any]:
+        return {"render_mode": self.render_mode, **self.spec.train_options, **self.options}
+
+
+def env_features(task: TaskSpec) -> dict[str, PolicyFeature]:
+    """Raw env features of a task, in LeRobot's `EnvConfig.features` format."""
+    return {
+        ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,)),
+        STATE_KEY: PolicyFeature(type=FeatureType.STATE, shape=(task.obs_dim,)),
+    }
+
+
+def _class_name(task: TaskSpec) -> str:
+    return "".join(p.capitalize() for p in re.split(r"[^0-9a-zA-Z]+", task.name) if p) + "EnvConfig"
+
+
+def make_env_config_class(task: TaskSpec) -> type[DrailEnvConfig]:
+    """Build (not register) the `EnvConfig` dataclass of one task."""
+    fields = [
+        ("task", str | None, field(default=task.name)),
+        ("fps", int, field(default=task.fps)),
+        ("features", dict[str, PolicyFeature], field(default_factory=lambda: env_features(task))),
+        (
+            "features_map",
+            dict[str, str],
+            field(default_factory=lambda: {ACTION: ACTION, STATE_KEY: OBS_STATE}),
+        ),
+    ]
+    cls = make_dataclass(
+        _class_name(task),
+        fields,
+        bases=(DrailEnvConfig,),
+        namespace={"task_name": task.name, "__doc__": f"LeRobot env config of the {task.name!r} task."},
+    )
+    cls.__module__ = __name__
+    return cls
+
+
+ENV_CONFIGS: dict[str, type[DrailEnvConfig]] = {}
+
+
+def register_lerobot_envs() -> None:
+    """Register the gym id and `EnvConfig` of every task not registered yet (idempotent)."""
+    for name in task_names():
+        task = get_task(name)
+        if task.gym_id not in gym.registry:
+            gym.register(
+                task.gym_id,
+                entry_point=f"{__name__}:make_lerobot_env",
+                kwargs={"task_name": task.name, "render_mode": "rgb_array"},
+                max_episode_steps=task.horizon,
+                disable_env_checker=True,
+            )
+        if task.env_type not in EnvConfig.get_known_choices():
+            cls = make_env_config_class(task)
+            EnvConfig.register_subclass(task.env_type)(cls)
+            ENV_CONFIGS[task.name] = cls
+            globals()[cls.__name__] = cls
+
+
+register_lerobot_envs()

@@ -1,0 +1,83 @@
+"""The task registry: one `TaskSpec` per task of the paper, looked up by name."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from lerobot_drail.tasks.base import BatchedEnv, TaskEnv
+
+
+class Expert(Protocol):
+    """A demonstrator: `reset` at the start of each episode, then `act` every step."""
+
+    def reset(self, env: TaskEnv, obs: np.ndarray) -> None: ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class UnknownTaskError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """Everything the rest of the package needs to know about one task.
+
+    `make_env(render_mode=None, **options)` builds one env; `options` are task levels such as
+    the Maze expert coverage. `record_options` are the defaults used when recording expert
+    demonstrations, `train_options` those of training and evaluation.
+    """
+
+    name: str
+    env_type: str  # LeRobot EnvConfig type (`--env.type=`)
+    gym_id: str  # id registered in gymnasium for LeRobot's evaluator
+    description: str  # natural-language task string stored in datasets
+    obs_names: tuple[str, ...]
+    action_names: tuple[str, ...]
+    horizon: int
+    fps: int
+    robot_type: str
+    make_env: Callable[..., TaskEnv]
+    make_expert: Callable[..., Expert] | None = None
+    success_metric: bool = True  # False: the task is judged by its return only
+    record_options: dict[str, Any] = field(default_factory=dict)
+    train_options: dict[str, Any] = field(default_factory=dict)
+    default_episodes: int = 100
+    dataset_card: str | None = None  # file name in datasets_cards/
+
+    @property
+    def obs_dim(self) -> int:
+        return len(self.obs_names)
+
+    @property
+    def action_dim(self) -> int:
+        return len(self.action_names)
+
+    def make_batched_env(self, num_envs: int, **options: Any) -> BatchedEnv:
+        opts = {**self.train_options, **options}
+        return BatchedEnv([self.make_env(**opts) for _ in range(num_envs)])
+
+
+_TASKS: dict[str, TaskSpec] = {}
+
+
+def register_task(spec: TaskSpec) -> TaskSpec:
+    if spec.name in _TASKS:
+        raise ValueError(f"task {spec.name!r} is already registered")
+    _TASKS[spec.name] = spec
+    return spec
+
+
+def get_task(name: str) -> TaskSpec:
+    try:
+        return _TASKS[name]
+    except KeyError:
+        raise UnknownTaskError(f"unknown task {name!r}; known tasks: {', '.join(sorted(_TASKS))}") from None
+
+
+def task_names() -> list[str]:
+    return sorted(_TASKS)

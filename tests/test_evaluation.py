@@ -1,0 +1,298 @@
+"""Evaluation: determinism, eval_info schema, success detection, checkpoint loading, the LeRobot
+env registration and LeRobot's own `lerobot-eval` on a random-weight PPO checkpoint."""
+
+import os
+
+os.environ["HF_HUB_OFFLINE"] = "1"
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import json  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import torch  # noqa: E402
+from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
+from lerobot.envs.configs import EnvConfig  # noqa: E402
+from torch import nn  # noqa: E402
+
+import lerobot_drail  # noqa: E402, F401
+from lerobot_drail.evaluation import evaluate_policy, load_policy  # noqa: E402
+from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig  # noqa: E402
+from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy  # noqa: E402
+from lerobot_drail.policies.ppo.processor_ppo import make_ppo_pre_post_processors  # noqa: E402
+from lerobot_drail.tasks import get_task  # noqa: E402
+from lerobot_drail.tasks.maze import MazeExpert  # noqa: E402
+
+MAZE = get_task("maze")
+
+
+@pytest.fixture(autouse=True)
+def _offline(monkeypatch):
+    import huggingface_hub.constants
+
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)
+
+
+def make_run_checkpoint(root: Path, obs_dim: int = 6, task: str = "maze", stochastic: bool = False, seed: int = 0):
+    """A `<run>/checkpoints/000001000/{pretrained_model,reward_model}` + `last` with a random PPO."""
+    torch.manual_seed(seed)
+    step = root / "checkpoints" / "000001000"
+    pretrained = step / "pretrained_model"
+    pretrained.mkdir(parents=True)
+    config = PPOConfig(
+        device="cpu",
+        stochastic_eval=stochastic,
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (obs_dim,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
+    )
+    policy = PPOPolicy(config)
+    policy.save_pretrained(pretrained)
+    pre, post = make_ppo_pre_post_processors(config)
+    pre.save_pretrained(pretrained)
+    post.save_pretrained(pretrained)
+    (pretrained / "train_config.json").write_text(json.dumps({"task": task, "method": "drail"}))
+    summary = {
+        "task": task,
+        "method": "drail",
+        "policy_type": "ppo",
+        "env_steps": 1000,
+        "seed": seed,
+        "dataset": {"repo_id": "lerobot_drail/maze_expert", "root": "/data/maze", "n_episodes": 100, "n_transitions": 9000},
+        "wall_time_s": 1.0,
+        "command": f"lerobot-drail-train --task={task} --method=drail --seed={seed}",
+        "lerobot_drail_version": "0.1.0",
+    }
+    (pretrained / "training_summary.json").write_text(json.dumps(summary))
+    (step / "reward_model").mkdir()
+    (step / "reward_model" / "config.json").write_text(json.dumps({"type": "drail"}))
+    (step / "training_state").mkdir()
+    os.symlink(step.name, root / "checkpoints" / "last")
+    return policy
+
+
+class ExpertPolicy(nn.Module):
+    """The noiseless scripted Maze expert behind LeRobot's batched `select_action` API.
+
+    Rows are matched to episodes by their goal (continuous, different in every episode).
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.env = MAZE.make_env()
+        self.experts: dict[tuple[float, float], MazeExpert] = {}
+        self.batch_sizes: list[int] = []
+
+    def reset(self) -> None:
+        self.experts = {}
+
+    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        obs = batch["observation.state"].numpy()
+        self.batch_sizes.append(len(obs))
+        actions = []
+        for row in obs:
+            key = (float(row[4]), float(row[5]))
+            if key not in self.experts:
+                self.experts[key] = MazeExpert(action_noise=0.0)
+                self.experts[key].reset(self.env, row)
+            actions.append(self.experts[key].act(row))
+        return torch.from_numpy(np.stack(actions))
+
+
+class ZeroPolicy(nn.Module):
+    def reset(self) -> None:
+        pass
+
+    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        return torch.zeros(len(batch["observation.state"]), 2)
+
+
+def random_ppo(stochastic: bool = False, seed: int = 0) -> PPOPolicy:
+    torch.manual_seed(seed)
+    config = PPOConfig(
+        device="cpu",
+        stochastic_eval=stochastic,
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (6,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
+    )
+    return PPOPolicy(config)
+
+
+# --- evaluate_policy ---------------------------------------------------------------------------
+
+
+def test_eval_info_schema_and_expert_success():
+    policy = ExpertPolicy()
+    info = evaluate_policy(policy, MAZE, n_episodes=6, seed=1000, n_envs=3)
+    assert set(info) >= {"per_task", "per_group", "overall", "per_episode", "eval_settings"}
+    task_info = info["per_task"][0]
+    assert task_info["task_group"] == "drail_maze" and task_info["task_id"] == 0
+    assert set(task_info["metrics"]) >= {"sum_rewards", "max_rewards", "successes", "video_paths"}
+    assert len(task_info["metrics"]["successes"]) == 6
+    assert set(info["per_group"]["drail_maze"]) >= {"avg_sum_reward", "avg_max_reward", "pc_success", "n_episodes"}
+    overall = info["overall"]
+    assert set(overall) >= {"avg_sum_reward", "avg_max_reward", "pc_success", "n_episodes", "eval_s", "eval_ep_s", "video_paths"}
+    assert overall["n_episodes"] == 6
+    assert overall["pc_success"] >= 80.0
+    episodes = info["per_episode"]
+    assert [e["episode_index"] for e in episodes] == list(range(6))
+    assert [e["seed"] for e in episodes] == list(range(1000, 1006))
+    assert all(set(e) >= {"episode_index", "seed", "success", "sum_reward", "length"} for e in episodes)
+    # Maze ends the episode on success, so successful episodes are shorter than the horizon.
+    assert all(e["length"] < MAZE.horizon for e in episodes if e["success"])
+    settings = info["eval_settings"]
+    assert settings["task"] == "maze" and settings["n_episodes"] == 6 and settings["seed"] == 1000
+    assert settings["options"] == {"coverage": 1.0}
+    json.dumps(info)  # JSON-serialisable
+    # One batched call per step: 3 envs in the first call, never more than n_envs.
+    assert policy.batch_sizes[0] == 3 and max(policy.batch_sizes) == 3
+
+
+def test_zero_action_policy_never_succeeds():
+    info = evaluate_policy(ZeroPolicy(), MAZE, n_episodes=4, seed=1000, n_envs=4)
+    assert info["overall"]["pc_success"] == 0.0
+    assert all(e["length"] == MAZE.horizon for e in info["per_episode"])
+
+
+def test_results_do_not_depend_on_n_envs():
+    policy = random_ppo(stochastic=False)
+    runs = [evaluate_policy(policy, MAZE, n_episodes=5, seed=7, n_envs=n)["per_episode"] for n in (1, 2, 5)]
+    assert runs[0] == runs[1] == runs[2]
+    expert = [evaluate_policy(ExpertPolicy(), MAZE, n_episodes=4, seed=3, n_envs=n)["per_episode"] for n in (1, 3)]
+    assert expert[0] == expert[1]
+
+
+def test_stochastic_policy_is_reproducible_and_isolates_rng():
+    policy = random_ppo(stochastic=True)
+    policy.train()
+    torch.manual_seed(123)
+    rng_state = torch.get_rng_state()
+    a = evaluate_policy(policy, MAZE, n_episodes=3, seed=11, n_envs=3)
+    b = evaluate_policy(policy, MAZE, n_episodes=3, seed=11, n_envs=3)
+    c = evaluate_policy(policy, MAZE, n_episodes=3, seed=12, n_envs=3)
+    assert a["per_episode"] == b["per_episode"]
+    assert a["per_episode"] != c["per_episode"]
+    assert a["eval_settings"]["stochastic"] is True
+    assert torch.equal(torch.get_rng_state(), rng_state)  # caller's RNG untouched
+    assert policy.training  # mode restored
+
+
+def test_processors_are_applied():
+    seen = []
+
+    def pre(batch):
+        seen.append(sorted(batch))
+        return batch
+
+    info = evaluate_policy(
+        ExpertPolicy(), MAZE, n_episodes=2, seed=1000, n_envs=2, preprocessor=pre, postprocessor=lambda a: a * 0
+    )
+    assert info["overall"]["pc_success"] == 0.0
+    assert seen and "observation.state" in seen[0]
+
+
+def test_video_of_first_episode(tmp_path):
+    info = evaluate_policy(ExpertPolicy(), MAZE, n_episodes=2, seed=1003, n_envs=2, video_dir=tmp_path, n_videos=1)
+    video = tmp_path / "eval_episode_0.mp4"
+    assert info["overall"]["video_paths"] == [str(video)]
+    assert video.stat().st_size > 1000
+    assert not (tmp_path / "eval_episode_1.mp4").exists()
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError):
+        evaluate_policy(ZeroPolicy(), MAZE, n_episodes=0)
+    with pytest.raises(ValueError, match="video_dir"):
+        evaluate_policy(ZeroPolicy(), MAZE, n_episodes=1, n_videos=1)
+
+
+# --- load_policy ---------------------------------------------------------------------------------
+
+
+def test_load_policy_accepts_every_checkpoint_form(tmp_path):
+    original = make_run_checkpoint(tmp_path / "run")
+    step = (tmp_path / "run" / "checkpoints" / "000001000").resolve()
+    forms = ["run", "run/checkpoints/last", "run/checkpoints/000001000", "run/checkpoints/last/pretrained_model"]
+    for form in forms:
+        policy, pre, post, ckpt_dir = load_policy(str(tmp_path / form))
+        assert ckpt_dir == step
+        assert not policy.training
+        for key, value in original.state_dict().items():
+            assert torch.equal(policy.state_dict()[key], value), key
+        out = post(policy.select_action(pre({"observation.state": torch.zeros(3, 6)})))
+        assert out.shape == (3, 2)
+
+
+def test_load_policy_without_processors_falls_back(tmp_path):
+    make_run_checkpoint(tmp_path / "run")
+    pretrained = tmp_path / "run" / "checkpoints" / "000001000" / "pretrained_model"
+    for f in pretrained.glob("policy_*processor*"):
+        f.unlink()
+    policy, pre, post, _ = load_policy(str(pretrained))
+    assert post(policy.select_action(pre({"observation.state": torch.zeros(2, 6)}))).shape == (2, 2)
+
+
+def test_load_policy_missing(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        load_policy(str(tmp_path / "nope"))
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="not a checkpoint"):
+        load_policy(str(tmp_path / "empty"))
+
+
+# --- LeRobot registration --------------------------------------------------------------------------
+
+
+def test_lerobot_env_registration():
+    assert "drail_maze" in EnvConfig.get_known_choices()
+    cfg = EnvConfig.get_choice_class("drail_maze")()
+    assert cfg.type == "drail_maze" and cfg.gym_id == "lerobot_drail/Maze-v0" and cfg.fps == MAZE.fps
+    assert cfg.features["agent_pos"].shape == (6,) and cfg.features["action"].shape == (2,)
+    assert cfg.features_map == {"action": "action", "agent_pos": "observation.state"}
+    assert cfg.gym_kwargs["render_mode"] == "rgb_array"
+
+    env = gym.make("lerobot_drail/Maze-v0")
+    obs, info = env.reset(seed=0, options={"lerobot_new_rollout": True})
+    assert set(obs) == {"agent_pos"} and obs["agent_pos"].dtype == np.float32 and obs["agent_pos"].shape == (6,)
+    assert env.observation_space["agent_pos"].shape == (6,)
+    assert info["is_success"] is False
+    assert env.get_wrapper_attr("_max_episode_steps") == MAZE.horizon
+    assert env.get_wrapper_attr("task") == env.get_wrapper_attr("task_description") == MAZE.description
+    assert env.unwrapped.render_mode == "rgb_array"
+    obs, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    assert "is_success" in info and obs["agent_pos"].shape == (6,)
+    env.close()
+
+    vec = cfg.create_envs(n_envs=2, use_async_envs=False)["drail_maze"][0]
+    assert vec.call("_max_episode_steps") == (MAZE.horizon, MAZE.horizon)
+    vec.close()
+
+
+@pytest.mark.skipif(shutil.which("lerobot-eval", path=str(Path(sys.executable).parent)) is None, reason="no lerobot-eval")
+def test_lerobot_eval_on_random_ppo_checkpoint(tmp_path):
+    """LeRobot's own evaluator runs a lerobot_drail checkpoint on the drail_maze env (about 35 s)."""
+    make_run_checkpoint(tmp_path / "run")
+    out = tmp_path / "eval"
+    cmd = [
+        str(Path(sys.executable).parent / "lerobot-eval"),
+        f"--policy.path={tmp_path / 'run' / 'checkpoints' / 'last' / 'pretrained_model'}",
+        "--env.type=drail_maze",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=1",
+        "--eval.use_async_envs=false",
+        "--policy.device=cpu",
+        f"--output_dir={out}",
+    ]
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2
+    assert 0.0 <= info["overall"]["pc_success"] <= 100.0
+    assert info["per_task"][0]["task_group"] == "drail_maze"
+    assert len(list((out / "videos").rglob("*.mp4"))) == 2
