@@ -39,21 +39,45 @@ def _offline(monkeypatch):
     monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)
 
 
-def make_run_checkpoint(root: Path, obs_dim: int = 6, task: str = "maze", stochastic: bool = False, seed: int = 0):
-    """A `<run>/checkpoints/000001000/{pretrained_model,reward_model}` + `last` with a random PPO."""
+def random_ppo(stochastic: bool = False, seed: int = 0, obs_dim: int = 6) -> PPOPolicy:
     torch.manual_seed(seed)
-    step = root / "checkpoints" / "000001000"
-    pretrained = step / "pretrained_model"
-    pretrained.mkdir(parents=True)
     config = PPOConfig(
         device="cpu",
         stochastic_eval=stochastic,
         input_features={"observation.state": PolicyFeature(FeatureType.STATE, (obs_dim,))},
         output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
     )
-    policy = PPOPolicy(config)
+    return PPOPolicy(config)
+
+
+def goal_seeking_ppo(eps: float = 0.01, kp: float = 10.0, kd: float = 1.0) -> PPOPolicy:
+    """A PPO actor with hand-set weights: a = kp (goal - pos) - kd vel (tanh layers kept in their
+    linear range). It reaches goals in sight within tens of steps, which keeps episodes short."""
+    policy = random_ppo(stochastic=False)
+    trunks = policy.trunks
+    with torch.no_grad():
+        for t in [*trunks.weights, *trunks.biases, policy.action_head.weight, policy.action_head.bias]:
+            t.zero_()
+        w1, w2 = trunks.weights  # (2 trunks, fan_in, fan_out); trunk 0 is the actor
+        for d in range(2):
+            w1[0, 4 + d, d], w1[0, d, d], w1[0, 2 + d, 2 + d] = eps, -eps, eps
+            policy.action_head.weight[d, d] = kp / eps
+            policy.action_head.weight[d, 2 + d] = -kd / eps
+        for j in range(4):
+            w2[0, j, j] = 1.0
+    return policy
+
+
+def make_run_checkpoint(
+    root: Path, policy: PPOPolicy | None = None, obs_dim: int = 6, task: str = "maze", seed: int = 0
+) -> PPOPolicy:
+    """A `<run>/checkpoints/000001000/{pretrained_model,reward_model}` + `last` (random PPO by default)."""
+    policy = policy or random_ppo(seed=seed, obs_dim=obs_dim)
+    step = root / "checkpoints" / "000001000"
+    pretrained = step / "pretrained_model"
+    pretrained.mkdir(parents=True)
     policy.save_pretrained(pretrained)
-    pre, post = make_ppo_pre_post_processors(config)
+    pre, post = make_ppo_pre_post_processors(policy.config)
     pre.save_pretrained(pretrained)
     post.save_pretrained(pretrained)
     (pretrained / "train_config.json").write_text(json.dumps({"task": task, "method": "drail"}))
@@ -63,7 +87,12 @@ def make_run_checkpoint(root: Path, obs_dim: int = 6, task: str = "maze", stocha
         "policy_type": "ppo",
         "env_steps": 1000,
         "seed": seed,
-        "dataset": {"repo_id": "lerobot_drail/maze_expert", "root": "/data/maze", "n_episodes": 100, "n_transitions": 9000},
+        "dataset": {
+            "repo_id": "lerobot_drail/maze_expert",
+            "root": "/data/maze",
+            "n_episodes": 100,
+            "n_transitions": 9000,
+        },
         "wall_time_s": 1.0,
         "command": f"lerobot-drail-train --task={task} --method=drail --seed={seed}",
         "lerobot_drail_version": "0.1.0",
@@ -112,17 +141,6 @@ class ZeroPolicy(nn.Module):
         return torch.zeros(len(batch["observation.state"]), 2)
 
 
-def random_ppo(stochastic: bool = False, seed: int = 0) -> PPOPolicy:
-    torch.manual_seed(seed)
-    config = PPOConfig(
-        device="cpu",
-        stochastic_eval=stochastic,
-        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (6,))},
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
-    )
-    return PPOPolicy(config)
-
-
 # --- evaluate_policy ---------------------------------------------------------------------------
 
 
@@ -134,9 +152,22 @@ def test_eval_info_schema_and_expert_success():
     assert task_info["task_group"] == "drail_maze" and task_info["task_id"] == 0
     assert set(task_info["metrics"]) >= {"sum_rewards", "max_rewards", "successes", "video_paths"}
     assert len(task_info["metrics"]["successes"]) == 6
-    assert set(info["per_group"]["drail_maze"]) >= {"avg_sum_reward", "avg_max_reward", "pc_success", "n_episodes"}
+    assert set(info["per_group"]["drail_maze"]) >= {
+        "avg_sum_reward",
+        "avg_max_reward",
+        "pc_success",
+        "n_episodes",
+    }
     overall = info["overall"]
-    assert set(overall) >= {"avg_sum_reward", "avg_max_reward", "pc_success", "n_episodes", "eval_s", "eval_ep_s", "video_paths"}
+    assert set(overall) >= {
+        "avg_sum_reward",
+        "avg_max_reward",
+        "pc_success",
+        "n_episodes",
+        "eval_s",
+        "eval_ep_s",
+        "video_paths",
+    }
     assert overall["n_episodes"] == 6
     assert overall["pc_success"] >= 80.0
     episodes = info["per_episode"]
@@ -163,7 +194,9 @@ def test_results_do_not_depend_on_n_envs():
     policy = random_ppo(stochastic=False)
     runs = [evaluate_policy(policy, MAZE, n_episodes=5, seed=7, n_envs=n)["per_episode"] for n in (1, 2, 5)]
     assert runs[0] == runs[1] == runs[2]
-    expert = [evaluate_policy(ExpertPolicy(), MAZE, n_episodes=4, seed=3, n_envs=n)["per_episode"] for n in (1, 3)]
+    expert = [
+        evaluate_policy(ExpertPolicy(), MAZE, n_episodes=4, seed=3, n_envs=n)["per_episode"] for n in (1, 3)
+    ]
     assert expert[0] == expert[1]
 
 
@@ -190,14 +223,22 @@ def test_processors_are_applied():
         return batch
 
     info = evaluate_policy(
-        ExpertPolicy(), MAZE, n_episodes=2, seed=1000, n_envs=2, preprocessor=pre, postprocessor=lambda a: a * 0
+        ExpertPolicy(),
+        MAZE,
+        n_episodes=2,
+        seed=1000,
+        n_envs=2,
+        preprocessor=pre,
+        postprocessor=lambda a: a * 0,
     )
     assert info["overall"]["pc_success"] == 0.0
     assert seen and "observation.state" in seen[0]
 
 
 def test_video_of_first_episode(tmp_path):
-    info = evaluate_policy(ExpertPolicy(), MAZE, n_episodes=2, seed=1003, n_envs=2, video_dir=tmp_path, n_videos=1)
+    info = evaluate_policy(
+        ExpertPolicy(), MAZE, n_episodes=2, seed=1003, n_envs=2, video_dir=tmp_path, n_videos=1
+    )
     video = tmp_path / "eval_episode_0.mp4"
     assert info["overall"]["video_paths"] == [str(video)]
     assert video.stat().st_size > 1000
@@ -217,7 +258,12 @@ def test_bad_arguments():
 def test_load_policy_accepts_every_checkpoint_form(tmp_path):
     original = make_run_checkpoint(tmp_path / "run")
     step = (tmp_path / "run" / "checkpoints" / "000001000").resolve()
-    forms = ["run", "run/checkpoints/last", "run/checkpoints/000001000", "run/checkpoints/last/pretrained_model"]
+    forms = [
+        "run",
+        "run/checkpoints/last",
+        "run/checkpoints/000001000",
+        "run/checkpoints/last/pretrained_model",
+    ]
     for form in forms:
         policy, pre, post, ckpt_dir = load_policy(str(tmp_path / form))
         assert ckpt_dir == step
@@ -258,7 +304,9 @@ def test_lerobot_env_registration():
 
     env = gym.make("lerobot_drail/Maze-v0")
     obs, info = env.reset(seed=0, options={"lerobot_new_rollout": True})
-    assert set(obs) == {"agent_pos"} and obs["agent_pos"].dtype == np.float32 and obs["agent_pos"].shape == (6,)
+    assert (
+        set(obs) == {"agent_pos"} and obs["agent_pos"].dtype == np.float32 and obs["agent_pos"].shape == (6,)
+    )
     assert env.observation_space["agent_pos"].shape == (6,)
     assert info["is_success"] is False
     assert env.get_wrapper_attr("_max_episode_steps") == MAZE.horizon
@@ -273,10 +321,22 @@ def test_lerobot_env_registration():
     vec.close()
 
 
-@pytest.mark.skipif(shutil.which("lerobot-eval", path=str(Path(sys.executable).parent)) is None, reason="no lerobot-eval")
-def test_lerobot_eval_on_random_ppo_checkpoint(tmp_path):
-    """LeRobot's own evaluator runs a lerobot_drail checkpoint on the drail_maze env (about 35 s)."""
-    make_run_checkpoint(tmp_path / "run")
+@pytest.mark.skipif(
+    shutil.which("lerobot-eval", path=str(Path(sys.executable).parent)) is None, reason="no lerobot-eval"
+)
+def test_lerobot_eval_matches_evaluate_policy(tmp_path):
+    """LeRobot's own evaluator runs a lerobot_drail PPO checkpoint on `--env.type=drail_maze` and
+    agrees with `evaluate_policy` episode by episode.
+
+    lerobot-eval always renders videos (480x480, slow on CPU EGL), so the checkpoint is the
+    hand-set goal-seeking PPO and the seeds are two consecutive ones it solves quickly.
+    """
+    policy = goal_seeking_ppo()
+    make_run_checkpoint(tmp_path / "run", policy=policy)
+    probe = evaluate_policy(policy, MAZE, n_episodes=40, seed=0, n_envs=10)["per_episode"]
+    fast = [e["success"] and e["length"] <= 80 for e in probe]
+    seed = next(i for i in range(len(probe) - 1) if fast[i] and fast[i + 1])
+    expected = evaluate_policy(policy, MAZE, n_episodes=2, seed=seed, n_envs=1)["per_episode"]
     out = tmp_path / "eval"
     cmd = [
         str(Path(sys.executable).parent / "lerobot-eval"),
@@ -287,12 +347,16 @@ def test_lerobot_eval_on_random_ppo_checkpoint(tmp_path):
         "--eval.use_async_envs=false",
         "--policy.device=cpu",
         f"--output_dir={out}",
+        f"--seed={seed}",
     ]
     env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     info = json.loads((out / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2
-    assert 0.0 <= info["overall"]["pc_success"] <= 100.0
+    assert info["overall"]["pc_success"] == 100.0
+    metrics = info["per_task"][0]["metrics"]
     assert info["per_task"][0]["task_group"] == "drail_maze"
+    assert metrics["successes"] == [e["success"] for e in expected]
+    assert metrics["sum_rewards"] == pytest.approx([e["sum_reward"] for e in expected])
     assert len(list((out / "videos").rglob("*.mp4"))) == 2

@@ -49,6 +49,7 @@ class EvalCommandConfig:
     policy: PolicyRef = field(default_factory=PolicyRef)
     # Task name; default the task recorded in the checkpoint.
     task: str | None = None
+    # Episodes to run.
     n_episodes: int = 100
     # Envs stepped together (one batched policy call per step); results do not depend on it
     # for a deterministic policy.

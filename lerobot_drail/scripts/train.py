@@ -4,8 +4,8 @@
     lerobot-drail-train --config_path=configs/maze/drail.yaml --output_dir=<run> --resume=true
 """
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
+# real annotation of the wrapped function's first argument.
 import logging
 
 from lerobot.configs import parser

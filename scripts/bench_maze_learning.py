@@ -1,0 +1,143 @@
+"""Learning benchmark: success rate against env steps for one method on one task, several seeds.
+
+Runs `lerobot-drail-train` once per seed (in parallel with --jobs, each resumable: re-running
+the same command continues unfinished runs from their last checkpoint), then writes a table
+(markdown + JSON) and a plot of the periodic evaluations (100 episodes each).
+
+    python scripts/bench_maze_learning.py --config configs/maze/drail.yaml --seeds 1 2 3 \
+        --total_env_steps 5000000 --eval_every 500000 --jobs 3 --out results/maze_drail_learning
+    python scripts/bench_maze_learning.py ... --report_only   # table and plot from existing runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def run_dir(runs: Path, seed: int) -> Path:
+    return runs / f"seed{seed}"
+
+
+def launch(config: str, seed: int, runs: Path, total: int, eval_every: int, extra: list[str]) -> subprocess.Popen:
+    out = run_dir(runs, seed)
+    resume = (out / "checkpoints" / "last").exists()
+    cmd = [
+        sys.executable, "-m", "lerobot_drail.scripts.train", f"--config_path={config}", f"--seed={seed}",
+        f"--total_env_steps={total}", f"--eval.every_env_steps={eval_every}", f"--save_every_env_steps={eval_every}",
+        f"--output_dir={out}", "--progress=false", *extra,
+    ]
+    if resume:
+        cmd.append("--resume=true")
+    elif out.exists():
+        raise SystemExit(f"{out} exists without a checkpoint; remove it to start over")
+    runs.mkdir(parents=True, exist_ok=True)
+    log = open(runs / f"seed{seed}.log", "a")  # noqa: SIM115
+    print(("resuming " if resume else "starting ") + " ".join(cmd), flush=True)
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+
+
+def eval_curve(metrics_path: Path) -> list[tuple[int, float, float]]:
+    """(env_steps, pc_success, wall_time_s) of every evaluation in a run's metrics.jsonl."""
+    points, last_wall = [], 0.0
+    for line in metrics_path.read_text().splitlines():
+        record = json.loads(line)
+        last_wall = record.get("wall_time_s", last_wall)
+        if "eval_pc_success" in record:
+            points.append((record["env_steps"], record["eval_pc_success"], last_wall))
+    return points
+
+
+def report(runs: Path, seeds: list[int], out: Path, title: str, command: str) -> None:
+    curves = {s: eval_curve(run_dir(runs, s) / "metrics.jsonl") for s in seeds if (run_dir(runs, s) / "metrics.jsonl").exists()}
+    steps = sorted({p[0] for c in curves.values() for p in c})
+    rows = []
+    for step in steps:
+        values = [p[1] for c in curves.values() for p in c if p[0] == step]
+        walls = [p[2] for c in curves.values() for p in c if p[0] == step]
+        mean = statistics.fmean(values)
+        std = statistics.pstdev(values) if len(values) > 1 else 0.0
+        rows.append({"env_steps": step, "mean": mean, "std": std, "n_seeds": len(values), "per_seed": values,
+                     "wall_time_s": statistics.fmean(walls)})
+    out.parent.mkdir(parents=True, exist_ok=True)
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}"
+    (out.with_suffix(".json")).write_text(json.dumps({"title": title, "command": command, "machine": machine,
+                                                      "seeds": seeds, "rows": rows}, indent=2))
+    lines = [f"# {title}", "", f"Command: `{command}`", "", f"Machine: {machine}. Each point: 100 evaluation "
+             "episodes (stochastic policy, seeds 1000..1099, all 26 cells), mean +- std over seeds.", "",
+             "| env steps | success rate (%) | seeds | per seed | mean wall time (s) |", "|---:|---:|---:|---|---:|"]
+    for r in rows:
+        per_seed = ", ".join(f"{v:.0f}" for v in r["per_seed"])
+        lines.append(f"| {r['env_steps']:,} | {r['mean']:.1f} +- {r['std']:.1f} | {r['n_seeds']} | {per_seed} | {r['wall_time_s']:.0f} |")
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for seed, curve in curves.items():
+        ax.plot([p[0] for p in curve], [p[1] for p in curve], alpha=0.35, lw=1, label=f"seed {seed}")
+    if rows:
+        xs = [r["env_steps"] for r in rows]
+        means = [r["mean"] for r in rows]
+        stds = [r["std"] for r in rows]
+        ax.plot(xs, means, color="k", lw=2, label="mean")
+        ax.fill_between(xs, [m - s for m, s in zip(means, stds, strict=True)],
+                        [m + s for m, s in zip(means, stds, strict=True)], color="k", alpha=0.1)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out.with_suffix(".png"), dpi=120)
+    print(f"wrote {out.with_suffix('.md')}, {out.with_suffix('.json')}, {out.with_suffix('.png')}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default="configs/maze/drail.yaml")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--total_env_steps", type=int, default=5_000_000)
+    ap.add_argument("--eval_every", type=int, default=500_000)
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--runs", default="outputs/bench/maze_drail")
+    ap.add_argument("--out", default="results/maze_drail_learning")
+    ap.add_argument("--title", default="DRAIL on Maze: success rate vs env steps")
+    ap.add_argument("--report_only", action="store_true")
+    ap.add_argument("extra", nargs="*", help="extra lerobot-drail-train overrides, e.g. --dataset.root=...")
+    args = ap.parse_args()
+    runs, out = Path(args.runs), Path(args.out)
+    command = "python " + " ".join(sys.argv)
+    if not args.report_only:
+        pending = list(args.seeds)
+        active: list[subprocess.Popen] = []
+        failed = []
+        while pending or active:
+            while pending and len(active) < args.jobs:
+                seed = pending.pop(0)
+                proc = launch(args.config, seed, runs, args.total_env_steps, args.eval_every, args.extra)
+                proc.seed = seed  # type: ignore[attr-defined]
+                active.append(proc)
+            time.sleep(5)
+            for proc in [p for p in active if p.poll() is not None]:
+                active.remove(proc)
+                if proc.returncode != 0:
+                    failed.append(proc.seed)  # type: ignore[attr-defined]
+                print(f"seed {proc.seed} finished with exit code {proc.returncode}", flush=True)  # type: ignore[attr-defined]
+        if failed:
+            print(f"seeds {failed} failed; see {runs}/seed<k>.log", file=sys.stderr)
+    report(runs, args.seeds, out, args.title, command)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# The main job, from a fresh clone: Maze expert dataset -> DRAIL + PPO training -> 100-episode
+# evaluation -> publish to the local hub. About 15 minutes on 2 CPU cores. Re-running it
+# continues an interrupted training run and reuses an existing dataset.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+export HF_HUB_OFFLINE=${HF_HUB_OFFLINE:-1} MUJOCO_GL=${MUJOCO_GL:-egl}
+BIN=.venv/bin
+STEPS=${STEPS:-2400000}
+RUN=${RUN:-outputs/main/maze_drail}
+DATASET=${DATASET:-outputs/datasets/maze_expert}
+REPO_ID=${REPO_ID:-lerobot_drail/maze_drail}
+
+echo "== 1/4 expert dataset: $DATASET"
+if [ -f "$DATASET/meta/info.json" ]; then
+  echo "exists, reusing it"
+else
+  $BIN/lerobot-drail-convert --task=maze --root="$DATASET" --repo_id=lerobot_drail/maze_expert
+fi
+
+echo "== 2/4 training DRAIL on Maze for $STEPS env steps: $RUN"
+resume=false
+[ -e "$RUN/checkpoints/last" ] && resume=true
+$BIN/lerobot-drail-train --config_path=configs/maze/drail.yaml --dataset.root="$DATASET" \
+  --dataset.repo_id=lerobot_drail/maze_expert --total_env_steps="$STEPS" \
+  --eval.every_env_steps=400000 --save_every_env_steps=400000 --output_dir="$RUN" --resume=$resume
+
+echo "== 3/4 evaluating 100 episodes"
+$BIN/lerobot-drail-eval --policy.path="$RUN/checkpoints/last" --n_episodes=100 --output_dir="$RUN/eval"
+
+echo "== 4/4 publishing to the local hub"
+$BIN/lerobot-drail-push --checkpoint="$RUN/checkpoints/last" --repo_id="$REPO_ID"

@@ -1,0 +1,366 @@
+"""Publishing and loading checkpoints (local hub, offline Hugging Face Hub) and the
+`lerobot-drail-eval` / `lerobot-drail-push` commands."""
+
+import os
+
+os.environ["HF_HUB_OFFLINE"] = "1"
+
+import json  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+import torch  # noqa: E402
+from huggingface_hub import ModelCard  # noqa: E402
+from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
+
+import lerobot_drail  # noqa: E402, F401
+from lerobot_drail import hub  # noqa: E402
+from lerobot_drail.evaluation import load_policy  # noqa: E402
+from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig  # noqa: E402
+from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy  # noqa: E402
+from lerobot_drail.policies.ppo.processor_ppo import make_ppo_pre_post_processors  # noqa: E402
+from lerobot_drail.scripts import eval as eval_cmd  # noqa: E402
+from lerobot_drail.scripts import push as push_cmd  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _offline(monkeypatch, tmp_path):
+    import huggingface_hub.constants
+
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)
+    monkeypatch.setenv(hub.HUB_ENV_VAR, str(tmp_path / "default_hub"))
+    monkeypatch.chdir(tmp_path)
+
+
+def make_run_checkpoint(root: Path, obs_dim: int = 6, task: str = "maze", seed: int = 0) -> PPOPolicy:
+    """`<run>/checkpoints/000001000/{pretrained_model,reward_model}` + `last`, random PPO weights."""
+    torch.manual_seed(seed)
+    config = PPOConfig(
+        device="cpu",
+        stochastic_eval=True,
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (obs_dim,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
+    )
+    policy = PPOPolicy(config)
+    step = root / "checkpoints" / "000001000"
+    pretrained = step / "pretrained_model"
+    pretrained.mkdir(parents=True)
+    policy.save_pretrained(pretrained)
+    for proc in make_ppo_pre_post_processors(config):
+        proc.save_pretrained(pretrained)
+    (pretrained / "train_config.json").write_text(json.dumps({"task": task, "method": "drail"}))
+    summary = {
+        "task": task,
+        "method": "drail",
+        "policy_type": "ppo",
+        "env_steps": 1000,
+        "seed": seed,
+        "dataset": {
+            "repo_id": "lerobot_drail/maze_expert",
+            "root": "/data/maze",
+            "n_episodes": 100,
+            "n_transitions": 9000,
+        },
+        "wall_time_s": 1.0,
+        "command": f"lerobot-drail-train --task={task} --method=drail --seed={seed}",
+        "lerobot_drail_version": "0.1.0",
+    }
+    (pretrained / "training_summary.json").write_text(json.dumps(summary))
+    (step / "reward_model").mkdir()
+    (step / "reward_model" / "config.json").write_text(json.dumps({"type": "drail"}))
+    (step / "training_state").mkdir()
+    (step / "training_state" / "rng_state.safetensors").write_bytes(b"x")
+    os.symlink(step.name, root / "checkpoints" / "last")
+    return policy
+
+
+def fake_eval_info(pc_success: float = 42.0, task: str = "maze") -> dict:
+    return {
+        "per_task": [{"task_group": "drail_maze", "task_id": 0, "metrics": {"successes": [True, False]}}],
+        "per_group": {},
+        "overall": {
+            "avg_sum_reward": 0.42,
+            "avg_max_reward": 0.42,
+            "pc_success": pc_success,
+            "n_episodes": 50,
+        },
+        "eval_settings": {"task": task, "n_episodes": 50, "seed": 1000, "stochastic": True, "options": {}},
+    }
+
+
+def run_cli(main, argv, capsys) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+        raise SystemExit(0)
+    captured = capsys.readouterr()
+    return exc.value.code or 0, captured.out, captured.err
+
+
+def assert_one_line_error(code: int, err: str, *needles: str) -> None:
+    assert code == 2, err
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def tree(path: Path) -> list[str]:
+    return sorted(str(p.relative_to(path)) for p in path.rglob("*")) if path.exists() else []
+
+
+# --- publish / load ----------------------------------------------------------------------------
+
+
+def test_publish_local_and_load_back(tmp_path):
+    original = make_run_checkpoint(tmp_path / "run")
+    hub_dir = tmp_path / "hub"
+    location = hub.publish_checkpoint(
+        tmp_path / "run" / "checkpoints" / "last", "me/maze_drail", fake_eval_info(), hub_dir=hub_dir
+    )
+    repo = hub_dir / "me" / "maze_drail"
+    assert Path(location) == repo
+    files = tree(repo)
+    assert {
+        "config.json",
+        "model.safetensors",
+        "policy_preprocessor.json",
+        "eval_info.json",
+        "README.md",
+    } <= set(files)
+    assert "reward_model/config.json" in files
+    assert not any(f.startswith("training_state") for f in files)
+    assert [p.name for p in (hub_dir / "me").iterdir()] == ["maze_drail"]  # no temp folders left
+
+    policy, _, _, ckpt_dir = load_policy("me/maze_drail", hub_dir=hub_dir)
+    assert ckpt_dir == repo.resolve()
+    assert policy.state_dict().keys() == original.state_dict().keys()
+    for key, value in original.state_dict().items():
+        assert torch.equal(policy.state_dict()[key], value), key
+    assert PPOPolicy.from_pretrained(repo, strict=True) is not None  # from_pretrained(<repo>) works
+
+    card = ModelCard.load(repo / "README.md")
+    assert card.data.license == "apache-2.0" and card.data.library_name == "lerobot"
+    assert card.data.pipeline_tag == "robotics"
+    assert {"lerobot", "drail", "maze", "imitation-learning"} <= set(card.data.tags)
+    assert card.data.datasets == ["lerobot_drail/maze_expert"]
+    text = (repo / "README.md").read_text()
+    assert "model-index:" in text and "pc_success" in text and "42.0" in text
+    result = next(r for r in card.data.eval_results if r.metric_name == "pc_success")
+    assert result.metric_value == 42.0 and result.dataset_name == "lerobot_drail/Maze-v0"
+    assert "lerobot-drail-train --task=maze --method=drail --seed=0" in text
+    assert "lerobot-drail-eval --policy.path=me/maze_drail" in text
+    assert "stochastic" in text and "1000 .. 1049" in text
+
+
+def test_republish_replaces_atomically(tmp_path, monkeypatch):
+    make_run_checkpoint(tmp_path / "run")
+    hub_dir = tmp_path / "hub"
+    hub.publish_checkpoint(tmp_path / "run", "me/m", fake_eval_info(10.0), hub_dir=hub_dir)
+    hub.publish_checkpoint(tmp_path / "run", "me/m", fake_eval_info(20.0), hub_dir=hub_dir)
+    repo = hub_dir / "me" / "m"
+    assert json.loads((repo / "eval_info.json").read_text())["overall"]["pc_success"] == 20.0
+
+    def broken_stage(ckpt, staging, eval_info, card):
+        (staging / "config.json").write_text("{}")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(hub, "_stage_repo", broken_stage)
+    with pytest.raises(OSError, match="disk full"):
+        hub.publish_checkpoint(tmp_path / "run", "me/m", fake_eval_info(30.0), hub_dir=hub_dir)
+    assert json.loads((repo / "eval_info.json").read_text())["overall"]["pc_success"] == 20.0
+    assert (repo / "model.safetensors").is_file()
+    assert [p.name for p in (hub_dir / "me").iterdir()] == ["m"]
+
+
+def test_publish_rejects_mismatched_eval_info(tmp_path):
+    make_run_checkpoint(tmp_path / "run")
+    with pytest.raises(ValueError, match="trained on 'maze'"):
+        hub.publish_checkpoint(
+            tmp_path / "run", "me/m", fake_eval_info(task="other"), hub_dir=tmp_path / "hub"
+        )
+    with pytest.raises(ValueError, match="unknown hub"):
+        hub.publish_checkpoint(tmp_path / "run", "me/m", fake_eval_info(), hub="s3")
+    with pytest.raises(ValueError, match="invalid repo id"):
+        hub.publish_checkpoint(tmp_path / "run", "../escape", fake_eval_info(), hub_dir=tmp_path / "hub")
+    assert not (tmp_path / "hub").exists()
+
+
+def test_hf_hub_offline_gives_a_clear_error(tmp_path):
+    make_run_checkpoint(tmp_path / "run")
+    with pytest.raises(hub.HubUnreachableError, match="offline.*--hub=local"):
+        hub.publish_checkpoint(tmp_path / "run", "me/m", fake_eval_info(), hub="hf")
+
+
+def test_hf_hub_unreachable_gives_a_clear_error(tmp_path, monkeypatch):
+    import huggingface_hub.constants
+
+    make_run_checkpoint(tmp_path / "run")
+    monkeypatch.delenv("HF_HUB_OFFLINE")
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", False)
+    monkeypatch.setattr(huggingface_hub.constants, "ENDPOINT", "http://127.0.0.1:9")  # nothing listens
+    monkeypatch.setenv("HF_TOKEN", "hf_dummy")
+    with pytest.raises(hub.HubUnreachableError, match="cannot reach the Hugging Face Hub"):
+        hub.publish_checkpoint(tmp_path / "run", "me/m", fake_eval_info(), hub="hf")
+
+
+def test_resolve_pretrained(tmp_path):
+    make_run_checkpoint(tmp_path / "run")
+    folder = tmp_path / "run" / "checkpoints" / "last"
+    assert hub.resolve_pretrained(str(folder)) == folder
+    hub.publish_checkpoint(folder, "me/m", None, hub_dir=tmp_path / "hub")
+    assert hub.resolve_pretrained("me/m", hub_dir=tmp_path / "hub") == tmp_path / "hub" / "me" / "m"
+    with pytest.raises(hub.PretrainedNotFoundError, match="neither a folder nor a repo in the local hub"):
+        hub.resolve_pretrained("me/unknown", hub_dir=tmp_path / "hub")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        hub.resolve_pretrained(str(tmp_path / "no" / "such" / "dir"))
+
+
+def test_local_hub_dir_precedence(tmp_path, monkeypatch):
+    monkeypatch.setenv(hub.HUB_ENV_VAR, str(tmp_path / "env_hub"))
+    assert hub.local_hub_dir() == tmp_path / "env_hub"
+    assert hub.local_hub_dir(tmp_path / "arg") == tmp_path / "arg"
+    monkeypatch.delenv(hub.HUB_ENV_VAR)
+    assert hub.local_hub_dir() == Path("~/.cache/lerobot_drail/hub").expanduser()
+
+
+# --- commands ------------------------------------------------------------------------------------
+
+
+def test_eval_then_push_commands(tmp_path, capsys):
+    original = make_run_checkpoint(tmp_path / "run")
+    ckpt = str(tmp_path / "run" / "checkpoints" / "last")
+    out = tmp_path / "eval_out"
+    code, stdout, err = run_cli(
+        eval_cmd.main,
+        [f"--policy.path={ckpt}", "--n_episodes=3", "--n_envs=3", f"--output_dir={out}"],
+        capsys,
+    )
+    assert code == 0, err
+    assert "success rate:" in stdout and "avg return:" in stdout and str(out / "eval_info.json") in stdout
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 3 and info["eval_settings"]["env_steps"] == 1000
+    step_copy = tmp_path / "run" / "checkpoints" / "000001000" / "eval_info.json"
+    assert json.loads(step_copy.read_text()) == info
+
+    hub_dir = tmp_path / "hub"
+    code, stdout, err = run_cli(
+        push_cmd.main, [f"--checkpoint={ckpt}", "--repo_id=me/maze_drail", f"--hub_dir={hub_dir}"], capsys
+    )
+    assert code == 0, err
+    assert str(hub_dir / "me" / "maze_drail") in stdout and "load_policy" in stdout
+    policy, _, _, _ = load_policy("me/maze_drail", hub_dir=hub_dir)
+    assert all(torch.equal(policy.state_dict()[k], v) for k, v in original.state_dict().items())
+    assert f"{info['overall']['pc_success']}" in (hub_dir / "me" / "maze_drail" / "README.md").read_text()
+
+    # The published repo evaluates by id; nothing is written into the hub.
+    repo = hub_dir / "me" / "maze_drail"
+    before = {f: (repo / f).read_bytes() for f in tree(repo) if (repo / f).is_file()}
+    code, _, err = run_cli(
+        eval_cmd.main,
+        [
+            "--policy.path=me/maze_drail",
+            f"--hub_dir={hub_dir}",
+            "--n_episodes=1",
+            f"--output_dir={tmp_path / 'e2'}",
+        ],
+        capsys,
+    )
+    assert code == 0, err
+    assert (tmp_path / "e2" / "eval_info.json").is_file()
+    assert {f: (repo / f).read_bytes() for f in tree(repo) if (repo / f).is_file()} == before
+
+
+def test_eval_command_config_file(tmp_path, capsys):
+    make_run_checkpoint(tmp_path / "run")
+    cfg = tmp_path / "eval.yaml"
+    cfg.write_text(f"policy:\n  path: {tmp_path / 'run'}\nn_episodes: 5\nn_envs: 2\nseed: 3\n")
+    out = tmp_path / "o"
+    code, _, err = run_cli(
+        eval_cmd.main, [f"--config_path={cfg}", "--n_episodes=2", f"--output_dir={out}"], capsys
+    )
+    assert code == 0, err
+    settings = json.loads((out / "eval_info.json").read_text())["eval_settings"]
+    assert settings["n_episodes"] == 2 and settings["seed"] == 3 and settings["n_envs"] == 2
+
+
+def test_eval_command_bad_inputs(tmp_path, capsys):
+    make_run_checkpoint(tmp_path / "run")
+    make_run_checkpoint(tmp_path / "run16", obs_dim=16)
+    no_task = tmp_path / "run_no_task"
+    make_run_checkpoint(no_task)
+    pretrained = no_task / "checkpoints" / "000001000" / "pretrained_model"
+    (pretrained / "training_summary.json").unlink()
+    (pretrained / "train_config.json").unlink()
+    out = tmp_path / "out"
+    run = str(tmp_path / "run")
+    cases = [
+        ([f"--policy.path={run}", "--task=nope"], ["unknown task 'nope'"]),
+        ([f"--policy.path={tmp_path / 'missing'}"], ["does not exist"]),
+        (["--policy.path=nobody/nothing"], ["neither a folder nor a repo in the local hub"]),
+        (
+            [f"--policy.path={tmp_path / 'run16'}", "--task=maze"],
+            ["trained for task maze (obs dim 16)", "expects obs dim 6"],
+        ),
+        ([f"--policy.path={run}", "--task=maze_other"], ["unknown task"]),
+        ([f"--policy.path={no_task}"], ["records no task", "--task="]),
+        ([f"--policy.path={run}", "--n_episodes=abc"], ["n_episodes"]),
+        ([f"--policy.path={run}", "--n_episodes=0"], ["--n_episodes must be >= 1"]),
+        ([f"--policy.path={run}", "--options={foo: 1}"], ["unknown option(s) foo"]),
+        ([f"--policy.path={run}", "--policy.device=cuda:7"], ["not available"]),
+        ([], ["--policy.path is required"]),
+    ]
+    for argv, needles in cases:
+        code, _, err = run_cli(eval_cmd.main, [*argv, f"--output_dir={out}"], capsys)
+        assert_one_line_error(code, err, *needles)
+    assert not out.exists()
+    assert not (tmp_path / "run" / "checkpoints" / "000001000" / "eval_info.json").exists()
+    assert not (tmp_path / "outputs").exists()
+
+
+def test_eval_command_task_contradicting_checkpoint(tmp_path, capsys, monkeypatch):
+    from lerobot_drail.tasks import registry
+
+    maze = registry.get_task("maze")
+    monkeypatch.setitem(
+        registry._TASKS, "maze_copy", registry.TaskSpec(**{**maze.__dict__, "name": "maze_copy"})
+    )
+    make_run_checkpoint(tmp_path / "run")
+    code, _, err = run_cli(
+        eval_cmd.main,
+        [f"--policy.path={tmp_path / 'run'}", "--task=maze_copy", f"--output_dir={tmp_path / 'o'}"],
+        capsys,
+    )
+    assert_one_line_error(code, err, "--task=maze_copy contradicts", "trained on task maze")
+    assert not (tmp_path / "o").exists()
+
+
+def test_push_command_bad_inputs(tmp_path, capsys):
+    make_run_checkpoint(tmp_path / "run")
+    make_run_checkpoint(tmp_path / "evaluated")
+    (tmp_path / "evaluated" / "checkpoints" / "000001000" / "eval_info.json").write_text(
+        json.dumps(fake_eval_info())
+    )
+    (tmp_path / "bad.json").write_text("{not json")
+    hub_dir = tmp_path / "hub"
+    run, evaluated = str(tmp_path / "run"), str(tmp_path / "evaluated")
+    cases = [
+        ([f"--checkpoint={run}", "--repo_id=me/m"], ["no eval_info.json", "run lerobot-drail-eval"]),
+        ([f"--checkpoint={tmp_path / 'missing'}", "--repo_id=me/m"], ["does not exist"]),
+        ([f"--checkpoint={evaluated}", "--repo_id=me/m", "--hub=gitlab"], ["unknown hub 'gitlab'"]),
+        ([f"--checkpoint={evaluated}", "--repo_id=no_slash"], ["invalid repo id"]),
+        (
+            [f"--checkpoint={evaluated}", "--repo_id=me/m", f"--eval_info={tmp_path / 'bad.json'}"],
+            ["not valid JSON"],
+        ),
+        ([f"--checkpoint={evaluated}", "--repo_id=me/m", "--private=maybe"], ["private"]),
+        (["--repo_id=me/m"], ["--checkpoint is required"]),
+    ]
+    for argv, needles in cases:
+        code, _, err = run_cli(push_cmd.main, [*argv, f"--hub_dir={hub_dir}"], capsys)
+        assert_one_line_error(code, err, *needles)
+    assert not hub_dir.exists()
+
+    code, _, err = run_cli(push_cmd.main, [f"--checkpoint={evaluated}", "--repo_id=me/m", "--hub=hf"], capsys)
+    assert code != 0 and err.count("\n") == 1 and "--hub=local" in err and "Traceback" not in err

@@ -1,0 +1,159 @@
+"""The adversarial trainer: learning signal, exact resume, atomic checkpoints, bad input."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import draccus
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from lerobot_drail.configs import TrainConfig
+from lerobot_drail.rl.adversarial import train
+
+
+def tiny_config(dataset, output_dir, **overrides) -> TrainConfig:
+    args = {
+        "dataset.root": str(dataset),
+        "dataset.repo_id": "test/maze_expert",
+        "output_dir": str(output_dir),
+        "total_env_steps": 3 * 8 * 32,
+        "ppo.n_envs": 8,
+        "ppo.n_steps": 32,
+        "ppo.n_minibatches": 4,
+        "ppo.n_epochs": 2,
+        "reward_model.hidden_dims": "[32,32]",
+        "reward_model.batch_size": 32,
+        "save_every_env_steps": 8 * 32,
+        "eval.n_episodes": 2,
+        "eval.n_envs": 2,
+        "eval.every_env_steps": 0,
+        "progress": "false",
+    }
+    args.update(overrides)
+    return draccus.parse(TrainConfig, config_path="configs/maze/drail.yaml", args=[f"--{k}={v}" for k, v in args.items()])
+
+
+def policy_weights(checkpoint):
+    return load_file(str(checkpoint / "pretrained_model" / "model.safetensors"))
+
+
+def test_training_writes_lerobot_run_folder(maze_dataset, tmp_path):
+    result = train(tiny_config(maze_dataset, tmp_path / "run"))
+    ckpts = tmp_path / "run" / "checkpoints"
+    assert sorted(p.name for p in ckpts.iterdir()) == ["000000256", "000000512", "000000768", "last"]
+    assert (ckpts / "last").resolve() == result.checkpoint
+    pretrained = result.checkpoint / "pretrained_model"
+    for name in ("config.json", "model.safetensors", "train_config.json", "training_summary.json", "policy_preprocessor.json"):
+        assert (pretrained / name).exists(), name
+    assert (result.checkpoint / "reward_model" / "model.safetensors").exists()
+    summary = json.loads((pretrained / "training_summary.json").read_text())
+    assert summary["task"] == "maze" and summary["method"] == "drail" and summary["env_steps"] == 768
+    metrics = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert [m["env_steps"] for m in metrics] == [256, 512, 768, 768]
+    assert {"disc_loss", "d_expert", "policy_loss", "env_steps_per_s", "train_success_rate"} <= set(metrics[0])
+    assert "eval_pc_success" in metrics[-1]
+    eval_info = json.loads((result.checkpoint / "eval_info.json").read_text())
+    assert eval_info["overall"]["n_episodes"] == 2
+    assert not list(ckpts.glob(".tmp-*"))
+
+
+def test_resume_continues_exactly(maze_dataset, tmp_path):
+    full = train(tiny_config(maze_dataset, tmp_path / "full"))
+    # Simulate an interruption after the second iteration: keep only the first two checkpoints.
+    interrupted = tmp_path / "interrupted"
+    shutil.copytree(tmp_path / "full", interrupted, symlinks=True)
+    shutil.rmtree(interrupted / "checkpoints" / "000000768")
+    (interrupted / "checkpoints" / "last").unlink()
+    (interrupted / "checkpoints" / "last").symlink_to("000000512")
+    resumed = train(tiny_config(maze_dataset, interrupted, resume="true"))
+    a, b = policy_weights(full.checkpoint), policy_weights(resumed.checkpoint)
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    ra = load_file(str(full.checkpoint / "reward_model" / "model.safetensors"))
+    rb = load_file(str(resumed.checkpoint / "reward_model" / "model.safetensors"))
+    assert all(torch.equal(ra[k], rb[k]) for k in ra)
+    lines = (interrupted / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(line)["env_steps"] for line in lines] == [256, 512, 768, 768]
+
+
+def test_failed_checkpoint_write_keeps_last(maze_dataset, tmp_path, monkeypatch):
+    from lerobot_drail import checkpoint as ckpt
+
+    calls = {"n": 0}
+    original = ckpt._write_checkpoint
+
+    def flaky(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt  # interrupted while writing the second checkpoint
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(ckpt, "_write_checkpoint", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_config(maze_dataset, tmp_path / "run"))
+    ckpts = tmp_path / "run" / "checkpoints"
+    assert (ckpts / "last").resolve().name == "000000256"
+    assert not list(ckpts.glob(".tmp-*"))
+    assert (ckpts / "last" / "pretrained_model" / "model.safetensors").exists()
+
+
+def test_existing_run_without_resume_and_resume_without_run(maze_dataset, tmp_path):
+    (tmp_path / "run").mkdir()
+    with pytest.raises(FileExistsError, match="--resume=true"):
+        train(tiny_config(maze_dataset, tmp_path / "run"))
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        train(tiny_config(maze_dataset, tmp_path / "nothing", resume="true"))
+
+
+def run_cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "lerobot_drail.scripts.train", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--task=nope"], "unknown task 'nope'"),
+        (["--reward_model.type=nope"], "nope"),
+        (["--bogus_field=1"], "unrecognized arguments"),
+        (["--dataset.root=/nonexistent/dataset"], "no dataset at"),
+    ],
+)
+def test_cli_bad_input(tmp_path, args, message):
+    out = tmp_path / "run"
+    proc = run_cli("--config_path=configs/maze/drail.yaml", f"--output_dir={out}", *args)
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_cli_dataset_of_wrong_dims(tmp_path):
+    import numpy as np
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = tmp_path / "ds4"
+    features = {
+        "observation.state": {"dtype": "float32", "shape": (4,), "names": None},
+        "action": {"dtype": "float32", "shape": (2,), "names": None},
+        "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
+        "next.done": {"dtype": "bool", "shape": (1,), "names": None},
+        "next.success": {"dtype": "bool", "shape": (1,), "names": None},
+    }
+    ds = LeRobotDataset.create("test/maze4", fps=100, features=features, root=root, use_videos=False)
+    for k in range(5):
+        last = np.array([k == 4])
+        ds.add_frame({"observation.state": np.zeros(4, np.float32), "action": np.zeros(2, np.float32),
+                      "next.reward": np.zeros(1, np.float32), "next.done": last, "next.success": last, "task": "t"})
+    ds.save_episode()
+    ds.finalize()
+    proc = run_cli("--config_path=configs/maze/drail.yaml", f"--output_dir={tmp_path / 'run'}", f"--dataset.root={root}")
+    assert proc.returncode == 2
+    assert "dim 4" in proc.stderr and "expects 6" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "run").exists()
