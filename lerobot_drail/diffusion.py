@@ -90,3 +90,55 @@ def denoising_loss(
         noise = torch.randn_like(x0)
     x_t = schedule.q_sample(x0, t, noise)
     return (denoiser(x_t, t, cond) - noise).square().mean(dim=-1)
+
+
+def respaced_timesteps(num_steps: int, sampling_steps: int) -> list[int]:
+    """`sampling_steps` timesteps evenly spaced over {0..num_steps-1}, ascending, with both ends."""
+    if not 1 <= sampling_steps <= num_steps:
+        raise ValueError(f"sampling_steps must be in [1, {num_steps}], got {sampling_steps}")
+    if sampling_steps == 1:
+        return [num_steps - 1]
+    stride = (num_steps - 1) / (sampling_steps - 1)
+    return sorted({round(k * stride) for k in range(sampling_steps)})
+
+
+@torch.no_grad()
+def ddpm_sample(
+    denoiser: TimeEmbeddedMLP,
+    schedule: DiffusionSchedule,
+    cond: torch.Tensor,
+    sampling_steps: int | None = None,
+    clip_denoised: float | None = None,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """Ancestral DDPM sampling of x_0 given `cond` (B, cond_dim), shape (B, denoiser.data_dim).
+
+    `sampling_steps=None` runs the full T-step chain. An integer runs the strided variant:
+    DDPM "respacing" (Nichol & Dhariwal 2021) over `respaced_timesteps(T, sampling_steps)`, i.e.
+    the same ancestral sampler on the sub-chain whose betas are 1 - abar_k / abar_{k-1}; with
+    sampling_steps = T it is exactly the full chain. Each step predicts x_0 from the noise
+    estimate (clamped to +-`clip_denoised` when set) and samples the posterior q(x_{k-1} | x_k, x_0)
+    with its own variance (beta-tilde, "fixed small"); the last step returns the posterior mean.
+    """
+    T = schedule.num_steps
+    steps = list(range(T)) if sampling_steps is None else respaced_timesteps(T, sampling_steps)
+    abar_all = schedule.alphas_cumprod.double().tolist()
+    batch = cond.shape[0]
+    x = torch.randn(batch, denoiser.data_dim, device=cond.device, dtype=cond.dtype, generator=generator)
+    for k in reversed(range(len(steps))):
+        t = steps[k]
+        abar = abar_all[t]
+        abar_prev = abar_all[steps[k - 1]] if k > 0 else 1.0
+        beta = 1.0 - abar / abar_prev
+        eps = denoiser(x, torch.full((batch,), t, device=cond.device, dtype=torch.long), cond)
+        x0 = (x - math.sqrt(1.0 - abar) * eps) / math.sqrt(abar)
+        if clip_denoised is not None:
+            x0 = x0.clamp(-clip_denoised, clip_denoised)
+        mean = (math.sqrt(abar_prev) * beta / (1.0 - abar)) * x0 + (
+            math.sqrt(1.0 - beta) * (1.0 - abar_prev) / (1.0 - abar)
+        ) * x
+        x = mean
+        if k > 0:
+            std = math.sqrt(beta * (1.0 - abar_prev) / (1.0 - abar))
+            x = x + std * torch.randn(x.shape, device=x.device, dtype=x.dtype, generator=generator)
+    return x

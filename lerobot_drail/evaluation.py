@@ -203,6 +203,7 @@ def evaluate_policy(
     video_dir: Path | None = None,
     n_videos: int = 0,
     progress: bool = False,
+    num_threads: int | None = 1,
 ) -> dict[str, Any]:
     """Runs `n_episodes` episodes of `task` and returns LeRobot's eval_info dict plus
     `per_episode` and `eval_settings`.
@@ -210,7 +211,10 @@ def evaluate_policy(
     `policy` needs `select_action({"observation.state": (B, obs_dim)}) -> (B, action_dim)` and
     `reset()`; `options` override `task.train_options`; `preprocessor`/`postprocessor` are
     LeRobot processor pipelines applied around the policy. Videos of the first `n_videos`
-    episodes are written to `video_dir/eval_episode_<i>.mp4`.
+    episodes are written to `video_dir/eval_episode_<i>.mp4`. `num_threads` is torch's intra-op
+    thread count during the rollout (restored afterwards; None keeps it): small per-step batches
+    gain nothing from threads, and on a busy 2-core machine two threads made PPO inference ~20x
+    slower than one.
     """
     if n_episodes < 1:
         raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
@@ -231,6 +235,9 @@ def evaluate_policy(
     fps = int(envs[0].metadata.get("render_fps", task.fps))
     device = _policy_device(policy)
 
+    prev_threads = torch.get_num_threads()
+    if num_threads is not None:
+        torch.set_num_threads(num_threads)
     start = time.perf_counter()
     was_training = bool(getattr(policy, "training", False))
     if isinstance(policy, nn.Module):
@@ -298,6 +305,7 @@ def evaluate_policy(
             bar.close()
         if isinstance(policy, nn.Module):
             policy.train(was_training)
+        torch.set_num_threads(prev_threads)
 
     elapsed = time.perf_counter() - start
     finished.sort(key=lambda e: e.index)

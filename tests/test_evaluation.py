@@ -205,6 +205,7 @@ def test_stochastic_policy_is_reproducible_and_isolates_rng():
     policy.train()
     torch.manual_seed(123)
     rng_state = torch.get_rng_state()
+    threads = torch.get_num_threads()
     a = evaluate_policy(policy, MAZE, n_episodes=3, seed=11, n_envs=3)
     b = evaluate_policy(policy, MAZE, n_episodes=3, seed=11, n_envs=3)
     c = evaluate_policy(policy, MAZE, n_episodes=3, seed=12, n_envs=3)
@@ -213,6 +214,7 @@ def test_stochastic_policy_is_reproducible_and_isolates_rng():
     assert a["eval_settings"]["stochastic"] is True
     assert torch.equal(torch.get_rng_state(), rng_state)  # caller's RNG untouched
     assert policy.training  # mode restored
+    assert torch.get_num_threads() == threads
 
 
 def test_processors_are_applied():

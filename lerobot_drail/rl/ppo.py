@@ -110,13 +110,17 @@ def ppo_update(
     batch = obs.shape[0]
     minibatch = batch // hp.n_minibatches
     params = [p for p in policy.parameters() if p.requires_grad]
+    # One gather per epoch instead of six per minibatch (per-op overhead dominates here).
+    columns = [obs, actions, old_log_probs[:, None], old_values[:, None], advantages[:, None], returns[:, None]]
+    widths = [c.shape[1] for c in columns]
+    table = torch.cat(columns, dim=1)
     totals: dict[str, torch.Tensor] = {}
     for _ in range(hp.n_epochs):
-        order = torch.randperm(batch)
+        shuffled = table[torch.randperm(batch)]
         for start in range(0, batch, minibatch):
-            idx = order[start : start + minibatch]
+            mb_obs, mb_actions, mb_lp, mb_v, mb_adv, mb_ret = shuffled[start : start + minibatch].split(widths, dim=1)
             loss, stats = ppo_loss(
-                policy, obs[idx], actions[idx], old_log_probs[idx], old_values[idx], advantages[idx], returns[idx], hp
+                policy, mb_obs, mb_actions, mb_lp[:, 0], mb_v[:, 0], mb_adv[:, 0], mb_ret[:, 0], hp
             )
             optimizer.zero_grad(set_to_none=True)
             loss.backward()

@@ -1,0 +1,46 @@
+"""DiffAIL: an unconditional diffusion model's denoising loss as the discriminator."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP, denoising_loss
+from lerobot_drail.rewards.base import AdversarialRewardModel
+from lerobot_drail.rewards.diffail.configuration_diffail import DiffAILConfig
+
+
+def exp_neg_logit(loss: Tensor, min_loss: float = 1e-6) -> Tensor:
+    """logit of D = exp(-L): log D - log(1 - D) = -L - log(-expm1(-L)), with L floored at `min_loss`."""
+    loss = loss.clamp_min(min_loss)
+    return -loss - torch.log(-torch.expm1(-loss))
+
+
+class DiffAILRewardModel(AdversarialRewardModel):
+    """D = exp(-L_diff(s, a)): low denoising loss means "looks like the expert". The loss is
+    BCE on that D (the expert term is exactly L_diff) and the reward log D - log(1 - D), as in
+    DRAIL; one timestep (antithetic) and one noise draw per sample, fresh on every call."""
+
+    config_class = DiffAILConfig
+    name = "diffail"
+
+    def __init__(self, config: DiffAILConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        super().__init__(config, dataset_stats=dataset_stats, dataset_meta=dataset_meta, **kwargs)
+        self.schedule = DiffusionSchedule(config.num_diffusion_steps)
+        self.denoiser = TimeEmbeddedMLP(config.input_dim, 0, config.hidden_dims, config.num_diffusion_steps)
+
+    def diffusion_losses(self, x0: Tensor, n_evaluations: int = 1) -> Tensor:
+        """Per-sample L_diff, (B,); each of the `n_evaluations` equal blocks draws its own
+        antithetic timesteps."""
+        block = x0.shape[0] // n_evaluations
+        t = torch.cat([self.schedule.antithetic_timesteps(block, x0.device) for _ in range(n_evaluations)])
+        return denoising_loss(self.denoiser, self.schedule, x0, t=t)
+
+    def logits_normalized(self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1) -> Tensor:
+        n = obs_n.shape[0]
+        if (n // n_evaluations) % 2:
+            # Antithetic timesteps need even blocks: evaluate one padded block instead.
+            pad = torch.cat([obs_n, obs_n[-1:]]), torch.cat([actions, actions[-1:]])
+            return self.logits_normalized(*pad)[:n]
+        losses = self.diffusion_losses(self.model_input(obs_n, actions), n_evaluations)
+        return exp_neg_logit(losses, self.config.min_loss)

@@ -1,0 +1,3 @@
+from lerobot_drail.rewards.wail.configuration_wail import WAILConfig
+
+__all__ = ["WAILConfig"]
