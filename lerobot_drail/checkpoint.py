@@ -44,10 +44,13 @@ def write_json_atomic(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
-def save_policy(policy: PreTrainedPolicy, directory: Path) -> None:
-    """Policy weights + config + LeRobot processors (so lerobot-eval can load it as is)."""
+def save_policy(policy: PreTrainedPolicy, directory: Path, dataset_stats: dict[str, Any] | None = None) -> None:
+    """Policy weights + config + LeRobot processors (so lerobot-eval can load it as is).
+
+    `dataset_stats` are written into the processors' normalisers (policies that normalise
+    with dataset statistics, e.g. bc); without them the normalisers are identity steps."""
     policy.save_pretrained(directory)
-    preprocessor, postprocessor = make_pre_post_processors(policy.config)
+    preprocessor, postprocessor = make_pre_post_processors(policy.config, dataset_stats=dataset_stats)
     preprocessor.save_pretrained(directory)
     postprocessor.save_pretrained(directory)
 
@@ -62,8 +65,11 @@ def save_checkpoint(
     optimizers: dict[str, torch.optim.Optimizer],
     tensors: dict[str, torch.Tensor],
     state: dict[str, Any],
+    dataset_stats: dict[str, Any] | None = None,
 ) -> Path:
-    """Write one checkpoint and point `last` at it; returns the checkpoint folder."""
+    """Write one checkpoint and point `last` at it; returns the checkpoint folder.
+
+    `dataset_stats` go to the policy's saved processors (see `save_policy`)."""
     root = run_dir / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
     name = checkpoint_name(env_steps)
@@ -71,7 +77,7 @@ def save_checkpoint(
     if tmp.exists():
         shutil.rmtree(tmp)
     try:
-        _write_checkpoint(tmp, policy, reward_model, train_config, summary, optimizers, tensors, state)
+        _write_checkpoint(tmp, policy, reward_model, train_config, summary, optimizers, tensors, state, dataset_stats)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -96,9 +102,10 @@ def _write_checkpoint(
     optimizers: dict[str, torch.optim.Optimizer],
     tensors: dict[str, torch.Tensor],
     state: dict[str, Any],
+    dataset_stats: dict[str, Any] | None = None,
 ) -> None:
     pretrained = tmp / PRETRAINED_MODEL
-    save_policy(policy, pretrained)
+    save_policy(policy, pretrained, dataset_stats)
     with open(pretrained / TRAIN_CONFIG, "w") as f:
         draccus.dump(train_config, f, indent=2)
     (pretrained / TRAINING_SUMMARY).write_text(json.dumps(summary, indent=2))

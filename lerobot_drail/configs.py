@@ -46,12 +46,13 @@ class EvalSettings:
 
 @dataclass
 class TrainConfig:
-    """`lerobot-drail-train`: adversarial imitation (reward_model set) with PPO as the learner."""
+    """`lerobot-drail-train`: adversarial imitation (reward_model set) with PPO as the learner,
+    or offline training of a bc / diffusion_mlp policy from the dataset alone (`reward_model: null`)."""
 
     task: str = "maze"
     dataset: DatasetSettings = field(default_factory=DatasetSettings)
     policy: PreTrainedConfig = field(default_factory=PPOConfig)
-    reward_model: RewardModelConfig = field(default_factory=DrailConfig)
+    reward_model: RewardModelConfig | None = field(default_factory=DrailConfig)  # None: offline (bc, diffusion_mlp)
     ppo: PPOHyperparameters = field(default_factory=PPOHyperparameters)
     eval: EvalSettings = field(default_factory=EvalSettings)
     total_env_steps: int = 25_000_000
@@ -63,6 +64,12 @@ class TrainConfig:
     torch_threads: int = 1
     progress: bool = True
     tensorboard: bool = False
+    # Offline training only (reward_model: null): passes over the dataset, minibatch size,
+    # and evaluation / checkpoint periods in epochs (0: only at the end).
+    epochs: int | None = None
+    batch_size: int = 128
+    eval_every_epochs: int = 0
+    save_every_epochs: int = 0
 
     def __post_init__(self) -> None:
         if self.total_env_steps <= 0:
@@ -71,6 +78,12 @@ class TrainConfig:
             raise ValueError(f"save_every_env_steps must be positive, got {self.save_every_env_steps}")
         if self.torch_threads <= 0:
             raise ValueError(f"torch_threads must be positive, got {self.torch_threads}")
+        if self.epochs is not None and self.epochs <= 0:
+            raise ValueError(f"epochs must be positive, got {self.epochs}")
+        if self.batch_size <= 0:
+            raise ValueError(f"batch_size must be positive, got {self.batch_size}")
+        if self.eval_every_epochs < 0 or self.save_every_epochs < 0:
+            raise ValueError("eval_every_epochs and save_every_epochs must be >= 0")
 
     @property
     def method(self) -> str:

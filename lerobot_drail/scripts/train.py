@@ -1,6 +1,8 @@
-"""`lerobot-drail-train`: adversarial imitation learning (DRAIL and baselines) with PPO.
+"""`lerobot-drail-train`: adversarial imitation learning (DRAIL and baselines) with PPO, or
+offline training (bc, diffusion_mlp) when the config's reward_model is null.
 
     lerobot-drail-train --config_path=configs/maze/drail.yaml [--total_env_steps=...] [--seed=...]
+    lerobot-drail-train --config_path=configs/maze/bc.yaml [--epochs=...]
     lerobot-drail-train --config_path=configs/maze/drail.yaml --output_dir=<run> --resume=true
 """
 
@@ -16,7 +18,10 @@ from lerobot_drail.scripts._cli import cli_entry
 
 @parser.wrap()
 def _train(cfg: TrainConfig) -> None:
-    from lerobot_drail.rl.adversarial import train
+    if cfg.reward_model is None:
+        from lerobot_drail.rl.offline import train_offline as train
+    else:
+        from lerobot_drail.rl.adversarial import train
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     result = train(cfg)

@@ -1,0 +1,47 @@
+"""Behaviour cloning as a LeRobot policy."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor
+
+from lerobot_drail.nn import mlp
+from lerobot_drail.policies.bc.configuration_bc import BCConfig
+
+
+class BCPolicy(PreTrainedPolicy):
+    """a = MLP(s) on states already normalised by the preprocessor; deterministic."""
+
+    config_class = BCConfig
+    name = "bc"
+
+    def __init__(self, config: BCConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        obs_dim = config.input_features[OBS_STATE].shape[0]
+        action_dim = config.output_features[ACTION].shape[0]
+        self.net = mlp(obs_dim, config.hidden_dims, action_dim, activation=config.activation)
+
+    def get_optim_params(self):
+        return self.parameters()
+
+    def reset(self) -> None:
+        pass
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict[str, float]]:
+        """MSE between predicted and expert actions: a scalar, or (B,) with reduction="none"."""
+        per_sample = F.mse_loss(self.net(batch[OBS_STATE]), batch[ACTION], reduction="none").mean(-1)
+        mse = per_sample.mean()
+        return (per_sample if reduction == "none" else mse), {"mse": mse.item()}
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.net(batch[OBS_STATE])
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch).unsqueeze(1)

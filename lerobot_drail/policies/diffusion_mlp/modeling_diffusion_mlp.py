@@ -1,0 +1,64 @@
+"""The paper's MLP diffusion policy as a LeRobot policy.
+
+Eval-time cost per action (Maze, 3x256 denoiser, batch of 10 states, 1 torch thread, this
+2-core machine while busy with another job): full T = 1000 chain MEASURED_FULL; respaced
+`sampling_steps=50` MEASURED_50; `sampling_steps=10` MEASURED_10.
+"""
+
+from __future__ import annotations
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor
+
+from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP, ddpm_sample, denoising_loss
+from lerobot_drail.policies.diffusion_mlp.configuration_diffusion_mlp import DiffusionMLPConfig
+
+
+class DiffusionMLPPolicy(PreTrainedPolicy):
+    """Actions are sampled from p(a | s) by ancestral DDPM sampling (stochastic); states arrive
+    normalised by the preprocessor, actions are raw."""
+
+    config_class = DiffusionMLPConfig
+    name = "diffusion_mlp"
+
+    def __init__(self, config: DiffusionMLPConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        obs_dim = config.input_features[OBS_STATE].shape[0]
+        action_dim = config.output_features[ACTION].shape[0]
+        self.schedule = DiffusionSchedule(config.num_diffusion_steps)
+        self.denoiser = TimeEmbeddedMLP(action_dim, obs_dim, config.hidden_dims, config.num_diffusion_steps)
+
+    def get_optim_params(self):
+        return self.parameters()
+
+    def reset(self) -> None:
+        pass
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict[str, float]]:
+        """Epsilon loss per sample (antithetic timesteps; an odd last sample draws its own)."""
+        actions = batch[ACTION]
+        n = actions.shape[0]
+        t = self.schedule.antithetic_timesteps(n - n % 2, actions.device)
+        if n % 2:
+            t = torch.cat([t, torch.randint(0, self.schedule.num_steps, (1,), device=actions.device)])
+        per_sample = denoising_loss(self.denoiser, self.schedule, actions, batch[OBS_STATE], t=t)
+        loss = per_sample.mean()
+        return (per_sample if reduction == "none" else loss), {"eps_mse": loss.item()}
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return ddpm_sample(
+            self.denoiser,
+            self.schedule,
+            batch[OBS_STATE],
+            sampling_steps=self.config.sampling_steps,
+            clip_denoised=self.config.clip_sample,
+        )
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch).unsqueeze(1)

@@ -1,0 +1,208 @@
+"""Offline imitation: BC and the MLP diffusion policy, trained from the expert dataset alone.
+
+`train_offline` runs `epochs` passes over the whole dataset (as recorded, not trimmed at the
+first success) in shuffled minibatches of `batch_size` taken straight from the loaded tensors
+(the last minibatch of an epoch may be smaller), with the policy's optimizer preset (Adam), its
+gradient-norm clip and a learning rate decaying linearly to 0 over all steps. States are
+normalised by the policy's LeRobot preprocessor built with the dataset's statistics; those
+statistics are saved with the checkpoint's processors, so `lerobot_drail.evaluation.load_policy`
+and `lerobot-eval` reproduce them. The run folder has the online trainer's layout
+(`metrics.jsonl`, `checkpoints/<step>/pretrained_model`, `training_state`, `last`), with
+checkpoints named by optimizer step; `--resume=true` continues from the last checkpoint
+(saved at epoch ends), exactly when the RNG state is restored.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from tqdm import tqdm
+
+import lerobot_drail
+from lerobot_drail import checkpoint as ckpt
+from lerobot_drail.configs import TrainConfig
+from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
+from lerobot_drail.rl.adversarial import MetricsLog, TrainResult
+from lerobot_drail.tasks import TaskSpec, get_task
+
+logger = logging.getLogger(__name__)
+
+OFFLINE_POLICY_TYPES = ("bc", "diffusion_mlp")
+
+
+def dataset_stats(expert: ExpertTransitions) -> dict[str, dict[str, torch.Tensor]]:
+    """LeRobot-style per-feature statistics (mean, std, min, max) of the loaded transitions."""
+    stats = {}
+    for key, values in ((OBS_STATE, expert.obs), (ACTION, expert.actions)):
+        stats[key] = {
+            "mean": values.mean(0),
+            "std": values.std(0, unbiased=False),
+            "min": values.min(0).values,
+            "max": values.max(0).values,
+        }
+    return stats
+
+
+def configure_offline_policy(
+    cfg: TrainConfig, task: TaskSpec, stats: dict[str, dict[str, torch.Tensor]]
+) -> tuple[PreTrainedPolicy, Any, Any]:
+    """The policy for the task's dims and its processors (normalisers hold `stats`)."""
+    if cfg.policy.type not in OFFLINE_POLICY_TYPES:
+        raise ValueError(
+            f"reward_model is null, so this is offline training, which learns one of "
+            f"{', '.join(OFFLINE_POLICY_TYPES)}; got policy.type={cfg.policy.type!r}"
+        )
+    cfg.policy.input_features = {OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(task.obs_dim,))}
+    cfg.policy.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,))}
+    policy = get_policy_class(cfg.policy.type)(cfg.policy, dataset_stats=stats)
+    preprocessor, postprocessor = make_pre_post_processors(cfg.policy, dataset_stats=stats)
+    return policy, preprocessor, postprocessor
+
+
+def run_offline_evaluation(policy: PreTrainedPolicy, preprocessor: Any, postprocessor: Any, task: TaskSpec,
+                           cfg: TrainConfig) -> dict[str, Any]:
+    from lerobot_drail.evaluation import evaluate_policy
+
+    # Evaluation draws its own random numbers so that it does not perturb training.
+    with torch.random.fork_rng():
+        torch.manual_seed(cfg.eval.seed)
+        return evaluate_policy(policy, task, n_episodes=cfg.eval.n_episodes, seed=cfg.eval.seed,
+                               n_envs=cfg.eval.n_envs, preprocessor=preprocessor, postprocessor=postprocessor)
+
+
+def train_offline(cfg: TrainConfig) -> TrainResult:
+    """Train a bc / diffusion_mlp policy on the expert dataset; returns the final checkpoint."""
+    cfg.resolve_paths()
+    if cfg.epochs is None:
+        raise ValueError(f"offline training of {cfg.policy.type!r} needs --epochs (passes over the dataset)")
+    task = get_task(cfg.task)
+    run_dir = Path(cfg.output_dir)
+    resume_from = ckpt.last_checkpoint(run_dir) if cfg.resume else None
+    if cfg.resume and resume_from is None:
+        raise FileNotFoundError(f"--resume=true but {run_dir} has no checkpoint to resume from")
+    if not cfg.resume and run_dir.exists():
+        raise FileExistsError(f"{run_dir} already exists; continue it with --resume=true or choose another --output_dir")
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.seed)
+
+    expert = load_expert_transitions(cfg.dataset.root, task=task, repo_id=cfg.dataset.repo_id,
+                                     trim_at_success=False, max_transitions=cfg.dataset.max_transitions)
+    stats = dataset_stats(expert)
+    policy, preprocessor, postprocessor = configure_offline_policy(cfg, task, stats)
+    # Normalise the whole dataset once, through the same processor that evaluation uses.
+    with torch.no_grad():
+        data = preprocessor({OBS_STATE: expert.obs, ACTION: expert.actions})
+    obs, actions = data[OBS_STATE], data[ACTION]
+    preset = cfg.policy.get_optimizer_preset()
+    optimizer = preset.build(policy.get_optim_params())
+    optimizers = {"policy": optimizer}
+    n = len(expert)
+    steps_per_epoch = math.ceil(n / cfg.batch_size)
+    total_steps = cfg.epochs * steps_per_epoch
+    start_epoch, wall_offset, last_eval = 0, 0.0, None
+
+    if resume_from is not None:
+        policy.load_state_dict(type(policy).from_pretrained(resume_from / ckpt.PRETRAINED_MODEL).state_dict())
+        _, state = ckpt.load_training_state(resume_from, optimizers)
+        start_epoch, wall_offset, last_eval = state["epoch"], state["wall_time_s"], state.get("last_eval")
+        logger.info("resuming %s from %s (epoch %d)", run_dir, resume_from.name, start_epoch)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    metrics_path = run_dir / "metrics.jsonl"
+    if resume_from is not None and metrics_path.exists():
+        kept = [line for line in metrics_path.read_text().splitlines()
+                if json.loads(line)["step"] <= start_epoch * steps_per_epoch]
+        metrics_path.write_text("".join(line + "\n" for line in kept))
+    metrics = MetricsLog(metrics_path)
+
+    summary_base = {
+        "task": task.name,
+        "method": cfg.method,
+        "policy_type": cfg.policy.type,
+        "seed": cfg.seed,
+        "dataset": {"repo_id": cfg.dataset.repo_id, "root": str(cfg.dataset.root), "n_episodes": expert.n_episodes,
+                    "n_transitions": n},
+        "command": "lerobot-drail-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        "lerobot_drail_version": lerobot_drail.__version__,
+        "env_steps": 0,  # offline: no environment interaction
+    }
+
+    def save(epoch: int, wall: float) -> Path:
+        step = epoch * steps_per_epoch
+        summary = {**summary_base, "steps": step, "epochs": epoch, "wall_time_s": round(wall, 1), "last_eval": last_eval}
+        state = {"epoch": epoch, "step": step, "wall_time_s": wall, "last_eval": last_eval}
+        return ckpt.save_checkpoint(run_dir, step, policy, None, cfg, summary, optimizers, {}, state, dataset_stats=stats)
+
+    start = time.perf_counter() - wall_offset
+    bar = tqdm(total=total_steps, initial=start_epoch * steps_per_epoch, unit="step", unit_scale=True,
+               disable=not cfg.progress, dynamic_ncols=True, desc=f"{task.name}/{cfg.method}")
+    checkpoint_path = resume_from
+    policy.train()
+    try:
+        for epoch in range(start_epoch, cfg.epochs):
+            t0 = time.perf_counter()
+            order = torch.randperm(n)
+            loss_sum = grad_norm_sum = 0.0
+            info_sums: dict[str, float] = {}
+            for i in range(steps_per_epoch):
+                step = epoch * steps_per_epoch + i
+                optimizer.param_groups[0]["lr"] = preset.lr * (1.0 - step / total_steps)
+                idx = order[i * cfg.batch_size : (i + 1) * cfg.batch_size]
+                loss, info = policy.forward({OBS_STATE: obs[idx], ACTION: actions[idx]})
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), preset.grad_clip_norm)
+                optimizer.step()
+                loss_sum += loss.item()
+                grad_norm_sum += grad_norm.item()
+                for key, value in (info or {}).items():
+                    info_sums[key] = info_sums.get(key, 0.0) + value
+            done_epochs = epoch + 1
+            record: dict[str, Any] = {
+                "epoch": done_epochs,
+                "step": done_epochs * steps_per_epoch,
+                "wall_time_s": round(time.perf_counter() - start, 2),
+                "steps_per_s": round(steps_per_epoch / (time.perf_counter() - t0), 1),
+                "lr": optimizer.param_groups[0]["lr"],
+                "loss": loss_sum / steps_per_epoch,
+                "grad_norm": grad_norm_sum / steps_per_epoch,
+                **{key: value / steps_per_epoch for key, value in info_sums.items()},
+            }
+            if cfg.eval_every_epochs and done_epochs % cfg.eval_every_epochs == 0 and done_epochs < cfg.epochs:
+                last_eval = _eval_record(run_offline_evaluation(policy, preprocessor, postprocessor, task, cfg),
+                                         record["step"])
+                record.update({f"eval_{k}": v for k, v in last_eval.items() if k != "step"})
+            metrics.write(record)
+            bar.update(steps_per_epoch)
+            bar.set_postfix(loss=f"{record['loss']:.4f}",
+                            eval=f"{last_eval['pc_success']:.1f}%" if last_eval else "-", refresh=False)
+            if cfg.save_every_epochs and done_epochs % cfg.save_every_epochs == 0 and done_epochs < cfg.epochs:
+                checkpoint_path = save(done_epochs, time.perf_counter() - start)
+
+        final_eval = run_offline_evaluation(policy, preprocessor, postprocessor, task, cfg)
+        last_eval = _eval_record(final_eval, total_steps)
+        metrics.write({"epoch": cfg.epochs, "step": total_steps, "final": True,
+                       **{f"eval_{k}": v for k, v in last_eval.items() if k != "step"}})
+        checkpoint_path = save(cfg.epochs, time.perf_counter() - start)
+        (checkpoint_path / "eval_info.json").write_text(json.dumps(final_eval, indent=2))
+    finally:
+        bar.close()
+        metrics.close()
+    return TrainResult(run_dir, checkpoint_path, 0, final_eval)
+
+
+def _eval_record(eval_info: dict[str, Any], step: int) -> dict[str, Any]:
+    overall = eval_info["overall"]
+    return {"step": step, "pc_success": overall["pc_success"], "avg_sum_reward": overall["avg_sum_reward"],
+            "n_episodes": overall["n_episodes"]}
