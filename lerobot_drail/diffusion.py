@@ -119,6 +119,8 @@ def ddpm_sample(
     sampling_steps = T it is exactly the full chain. Each step predicts x_0 from the noise
     estimate (clamped to +-`clip_denoised` when set) and samples the posterior q(x_{k-1} | x_k, x_0)
     with its own variance (beta-tilde, "fixed small"); the last step returns the posterior mean.
+    With few steps that variance under-disperses slightly: for Gaussian data with the exact
+    noise predictor, std 0.2 comes out as 0.199 (full chain), 0.175 (50 steps), 0.12 (10 steps).
     """
     T = schedule.num_steps
     steps = list(range(T)) if sampling_steps is None else respaced_timesteps(T, sampling_steps)

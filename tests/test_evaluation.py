@@ -16,15 +16,13 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
-from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
+from factories import make_run_checkpoint, random_ppo  # noqa: E402
 from lerobot.envs.configs import EnvConfig  # noqa: E402
 from torch import nn  # noqa: E402
 
 import lerobot_drail  # noqa: E402, F401
 from lerobot_drail.evaluation import evaluate_policy, load_policy  # noqa: E402
-from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig  # noqa: E402
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy  # noqa: E402
-from lerobot_drail.policies.ppo.processor_ppo import make_ppo_pre_post_processors  # noqa: E402
 from lerobot_drail.tasks import get_task  # noqa: E402
 from lerobot_drail.tasks.maze import MazeExpert  # noqa: E402
 
@@ -37,17 +35,6 @@ def _offline(monkeypatch):
 
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)
-
-
-def random_ppo(stochastic: bool = False, seed: int = 0, obs_dim: int = 6) -> PPOPolicy:
-    torch.manual_seed(seed)
-    config = PPOConfig(
-        device="cpu",
-        stochastic_eval=stochastic,
-        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (obs_dim,))},
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
-    )
-    return PPOPolicy(config)
 
 
 def goal_seeking_ppo(eps: float = 0.01, kp: float = 10.0, kd: float = 1.0) -> PPOPolicy:
@@ -65,43 +52,6 @@ def goal_seeking_ppo(eps: float = 0.01, kp: float = 10.0, kd: float = 1.0) -> PP
             policy.action_head.weight[d, 2 + d] = -kd / eps
         for j in range(4):
             w2[0, j, j] = 1.0
-    return policy
-
-
-def make_run_checkpoint(
-    root: Path, policy: PPOPolicy | None = None, obs_dim: int = 6, task: str = "maze", seed: int = 0
-) -> PPOPolicy:
-    """A `<run>/checkpoints/000001000/{pretrained_model,reward_model}` + `last` (random PPO by default)."""
-    policy = policy or random_ppo(seed=seed, obs_dim=obs_dim)
-    step = root / "checkpoints" / "000001000"
-    pretrained = step / "pretrained_model"
-    pretrained.mkdir(parents=True)
-    policy.save_pretrained(pretrained)
-    pre, post = make_ppo_pre_post_processors(policy.config)
-    pre.save_pretrained(pretrained)
-    post.save_pretrained(pretrained)
-    (pretrained / "train_config.json").write_text(json.dumps({"task": task, "method": "drail"}))
-    summary = {
-        "task": task,
-        "method": "drail",
-        "policy_type": "ppo",
-        "env_steps": 1000,
-        "seed": seed,
-        "dataset": {
-            "repo_id": "lerobot_drail/maze_expert",
-            "root": "/data/maze",
-            "n_episodes": 100,
-            "n_transitions": 9000,
-        },
-        "wall_time_s": 1.0,
-        "command": f"lerobot-drail-train --task={task} --method=drail --seed={seed}",
-        "lerobot_drail_version": "0.1.0",
-    }
-    (pretrained / "training_summary.json").write_text(json.dumps(summary))
-    (step / "reward_model").mkdir()
-    (step / "reward_model" / "config.json").write_text(json.dumps({"type": "drail"}))
-    (step / "training_state").mkdir()
-    os.symlink(step.name, root / "checkpoints" / "last")
     return policy
 
 

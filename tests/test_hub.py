@@ -8,17 +8,15 @@ os.environ["HF_HUB_OFFLINE"] = "1"
 import json  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+import factories  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
 from huggingface_hub import ModelCard  # noqa: E402
-from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
 
 import lerobot_drail  # noqa: E402, F401
 from lerobot_drail import hub  # noqa: E402
 from lerobot_drail.evaluation import load_policy  # noqa: E402
-from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig  # noqa: E402
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy  # noqa: E402
-from lerobot_drail.policies.ppo.processor_ppo import make_ppo_pre_post_processors  # noqa: E402
 from lerobot_drail.scripts import eval as eval_cmd  # noqa: E402
 from lerobot_drail.scripts import push as push_cmd  # noqa: E402
 
@@ -34,45 +32,7 @@ def _offline(monkeypatch, tmp_path):
 
 
 def make_run_checkpoint(root: Path, obs_dim: int = 6, task: str = "maze", seed: int = 0) -> PPOPolicy:
-    """`<run>/checkpoints/000001000/{pretrained_model,reward_model}` + `last`, random PPO weights."""
-    torch.manual_seed(seed)
-    config = PPOConfig(
-        device="cpu",
-        stochastic_eval=True,
-        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (obs_dim,))},
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
-    )
-    policy = PPOPolicy(config)
-    step = root / "checkpoints" / "000001000"
-    pretrained = step / "pretrained_model"
-    pretrained.mkdir(parents=True)
-    policy.save_pretrained(pretrained)
-    for proc in make_ppo_pre_post_processors(config):
-        proc.save_pretrained(pretrained)
-    (pretrained / "train_config.json").write_text(json.dumps({"task": task, "method": "drail"}))
-    summary = {
-        "task": task,
-        "method": "drail",
-        "policy_type": "ppo",
-        "env_steps": 1000,
-        "seed": seed,
-        "dataset": {
-            "repo_id": "lerobot_drail/maze_expert",
-            "root": "/data/maze",
-            "n_episodes": 100,
-            "n_transitions": 9000,
-        },
-        "wall_time_s": 1.0,
-        "command": f"lerobot-drail-train --task={task} --method=drail --seed={seed}",
-        "lerobot_drail_version": "0.1.0",
-    }
-    (pretrained / "training_summary.json").write_text(json.dumps(summary))
-    (step / "reward_model").mkdir()
-    (step / "reward_model" / "config.json").write_text(json.dumps({"type": "drail"}))
-    (step / "training_state").mkdir()
-    (step / "training_state" / "rng_state.safetensors").write_bytes(b"x")
-    os.symlink(step.name, root / "checkpoints" / "last")
-    return policy
+    return factories.make_run_checkpoint(root, obs_dim=obs_dim, task=task, seed=seed)
 
 
 def fake_eval_info(pc_success: float = 42.0, task: str = "maze") -> dict:
@@ -149,7 +109,7 @@ def test_publish_local_and_load_back(tmp_path):
     assert "model-index:" in text and "pc_success" in text and "42.0" in text
     result = next(r for r in card.data.eval_results if r.metric_name == "pc_success")
     assert result.metric_value == 42.0 and result.dataset_name == "lerobot_drail/Maze-v0"
-    assert "lerobot-drail-train --task=maze --method=drail --seed=0" in text
+    assert "lerobot-drail-train --config_path=configs/maze/drail.yaml --seed=0" in text
     assert "lerobot-drail-eval --policy.path=me/maze_drail" in text
     assert "stochastic" in text and "1000 .. 1049" in text
 

@@ -1,0 +1,384 @@
+"""The baselines: DiffAIL, GAIL, GAIL-GP, WAIL reward models; BC and MLP diffusion policies;
+the DDPM sampler; offline training (losses by hand, learning on Maze, save/load, resume)."""
+
+import json
+import math
+import shutil
+
+import draccus
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+from lerobot.policies.factory import get_policy_class
+from lerobot.rewards.factory import get_reward_model_class, make_reward_model
+from safetensors.torch import load_file
+from torch import nn
+
+from lerobot_drail.configs import TrainConfig
+from lerobot_drail.diffusion import DiffusionSchedule, ddpm_sample, denoising_loss, respaced_timesteps
+from lerobot_drail.evaluation import evaluate_policy, load_policy
+from lerobot_drail.policies.bc.modeling_bc import BCPolicy
+from lerobot_drail.policies.diffusion_mlp.modeling_diffusion_mlp import DiffusionMLPPolicy
+from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
+from lerobot_drail.rewards.diffail.configuration_diffail import DiffAILConfig
+from lerobot_drail.rewards.diffail.modeling_diffail import DiffAILRewardModel, exp_neg_logit
+from lerobot_drail.rewards.gail.configuration_gail import GAILConfig, GAILGPConfig
+from lerobot_drail.rewards.gail.modeling_gail import GAILGPRewardModel, GAILRewardModel
+from lerobot_drail.rewards.wail.configuration_wail import WAILConfig
+from lerobot_drail.rewards.wail.modeling_wail import WAILRewardModel
+from lerobot_drail.rl.offline import train_offline
+
+
+def make_rm(config_cls, obs_dim=6, action_dim=2, **kwargs):
+    cfg = config_cls(**kwargs)
+    cfg.set_dims(obs_dim, action_dim)
+    return make_reward_model(cfg)
+
+
+def linear_net(weight, bias=0.0) -> nn.Linear:
+    net = nn.Linear(len(weight), 1)
+    with torch.no_grad():
+        net.weight.copy_(torch.tensor([weight]))
+        net.bias.fill_(bias)
+    return net
+
+
+# --- registration ------------------------------------------------------------------------------
+
+
+def test_registered_with_lerobot():
+    assert get_reward_model_class("diffail") is DiffAILRewardModel
+    assert get_reward_model_class("gail") is GAILRewardModel
+    assert get_reward_model_class("gail_gp") is GAILGPRewardModel
+    assert get_reward_model_class("wail") is WAILRewardModel
+    assert get_policy_class("bc") is BCPolicy
+    assert get_policy_class("diffusion_mlp") is DiffusionMLPPolicy
+    gail, gail_gp = make_rm(GAILConfig), make_rm(GAILGPConfig)
+    assert type(gail) is GAILRewardModel and gail.config.gradient_penalty == 0.0
+    assert type(gail_gp) is GAILGPRewardModel and gail_gp.config.gradient_penalty == 1.0
+    assert gail.net[0].in_features == 8 and gail.config.hidden_dims == [64, 64]
+    wail = make_rm(WAILConfig)
+    assert isinstance(wail.make_optimizer(), torch.optim.RMSprop)
+    diffail = make_rm(DiffAILConfig)
+    assert diffail.denoiser.hidden[0].in_features == 8  # |s| + |a|, no label input
+    assert diffail.denoiser.out.out_features == 8
+    assert make_rm(GAILConfig, state_only=True).net[0].in_features == 6
+
+
+# --- losses on hand-computed cases ---------------------------------------------------------------
+
+
+def test_gail_bce_on_given_logits():
+    model = make_rm(GAILConfig)
+    # f(x) = x[0]: the logits are the first input column.
+    model.net = linear_net([1.0] + [0.0] * 7)
+    e_obs = torch.zeros(2, 6)
+    e_obs[:, 0] = torch.tensor([2.0, -1.0])
+    a_obs = torch.zeros(2, 6)
+    a_obs[:, 0] = torch.tensor([0.5, 3.0])
+    act = torch.zeros(2, 2)
+    loss, stats = model.discriminator_loss_normalized(e_obs, act, a_obs, act)
+    expert = (math.log1p(math.exp(-2.0)) + math.log1p(math.exp(1.0))) / 2
+    agent = (math.log1p(math.exp(0.5)) + math.log1p(math.exp(3.0))) / 2
+    assert loss.item() == pytest.approx(expert + agent, rel=1e-6)
+    assert stats["d_expert"] == pytest.approx((1 / (1 + math.exp(-2)) + 1 / (1 + math.exp(1))) / 2, rel=1e-6)
+    # The reward is the logit log D - log(1 - D) (+ offset).
+    assert torch.allclose(model.reward_normalized(e_obs, act), torch.tensor([2.0, -1.0]))
+
+
+def test_gradient_penalty_of_a_linear_discriminator():
+    """f(x) = w.x + b has grad_x f = w everywhere, so the penalty is (||w|| - 1)^2 for any
+    interpolation, and its gradient w.r.t. w is 2 (||w|| - 1) w / ||w||."""
+    torch.manual_seed(0)
+    model = make_rm(GAILGPConfig)
+    w = [3.0, 4.0] + [0.0] * 6  # ||w|| = 5
+    model.net = linear_net(w, bias=0.3)
+    e_obs, e_act, a_obs, a_act = torch.randn(4, 6), torch.randn(4, 2), torch.randn(4, 6), torch.randn(4, 2)
+    penalty = model.gradient_penalty_loss(torch.cat([e_obs, e_act], -1), torch.cat([a_obs, a_act], -1))
+    assert penalty.item() == pytest.approx(16.0, rel=1e-6)
+    (grad_w,) = torch.autograd.grad(penalty, model.net.weight)
+    assert torch.allclose(grad_w[0], torch.tensor([4.8, 6.4] + [0.0] * 6), atol=1e-5)
+
+    loss, stats = model.discriminator_loss_normalized(e_obs, e_act, a_obs, a_act)
+    logits_e = torch.cat([e_obs, e_act], -1) @ torch.tensor(w) + 0.3
+    logits_a = torch.cat([a_obs, a_act], -1) @ torch.tensor(w) + 0.3
+    bce = F.softplus(-logits_e).mean() + F.softplus(logits_a).mean()
+    assert loss.item() == pytest.approx(bce.item() + 16.0, rel=1e-5)
+    assert stats["grad_penalty"] == pytest.approx(16.0, rel=1e-6)
+    # Plain GAIL adds nothing.
+    plain = make_rm(GAILConfig)
+    plain.net = linear_net(w, bias=0.3)
+    assert plain.discriminator_loss_normalized(e_obs, e_act, a_obs, a_act)[0].item() == pytest.approx(bce.item(), rel=1e-5)
+
+
+def test_gradient_penalty_state_only_uses_the_state():
+    model = make_rm(GAILGPConfig, state_only=True)
+    model.net = linear_net([0.6, 0.8, 0.0, 0.0, 0.0, 0.0])  # ||w|| = 1 -> no penalty
+    penalty = model.gradient_penalty_loss(torch.randn(5, 6), torch.randn(5, 6))
+    assert penalty.item() == pytest.approx(0.0, abs=1e-10)
+
+
+def test_wail_loss_with_transport_regulariser():
+    model = make_rm(WAILConfig, epsilon=0.5)
+    model.net = linear_net([1.0] + [0.0] * 7)  # D(x) = x[0]
+    x_e = torch.tensor([[2.0] + [0.0] * 7, [1.0] + [0.0] * 7])
+    x_a = torch.tensor([[0.0] * 8, [1.0, 0.0, 3.0] + [0.0] * 5])
+    loss, stats = model.discriminator_loss_normalized(x_e[:, :6], x_e[:, 6:], x_a[:, :6], x_a[:, 6:])
+    # -mean D_E + mean D_pi = -1.5 + 0.5; pairs: (D_E - D_pi - ||x_E - x_pi||) = 2 - 0 - 2 = 0 and
+    # 1 - 1 - sqrt(0 + 9) = -3, so the regulariser is mean(0, 9) / (4 * 0.5) = 2.25.
+    assert loss.item() == pytest.approx(-1.0 + 2.25, rel=1e-6)
+    assert stats["transport_reg"] == pytest.approx(2.25, rel=1e-6)
+    assert stats["wasserstein"] == pytest.approx(1.0, rel=1e-6)
+    no_reg = make_rm(WAILConfig)
+    no_reg.net = model.net
+    assert no_reg.discriminator_loss_normalized(x_e[:, :6], x_e[:, 6:], x_a[:, :6], x_a[:, 6:])[0].item() == pytest.approx(-1.0)
+    # The reward is D itself plus the offset.
+    offset = make_rm(WAILConfig, reward_offset=20.0)
+    offset.net = model.net
+    assert torch.allclose(offset.reward_normalized(x_e[:, :6], x_e[:, 6:]), torch.tensor([22.0, 21.0]))
+
+
+def test_diffail_logit_is_log_odds_of_exp_minus_loss():
+    losses = torch.tensor([1e-3, 0.1, 0.7, 2.0, 10.0], dtype=torch.float64)
+    d = torch.exp(-losses)
+    assert torch.allclose(exp_neg_logit(losses), torch.log(d) - torch.log(1 - d), rtol=1e-9)
+    # BCE of D: the expert term -log D is exactly L.
+    assert torch.allclose(F.softplus(-exp_neg_logit(losses)), losses, rtol=1e-9)
+    # Stable at the ends: finite at L = 0 (floored), about -L for large L.
+    edge = exp_neg_logit(torch.tensor([0.0, 60.0]))
+    assert torch.isfinite(edge).all() and edge[0].item() == pytest.approx(-math.log(1e-6), rel=1e-3)
+    assert edge[1].item() == pytest.approx(-60.0, rel=1e-6)
+
+
+def test_diffail_logits_use_antithetic_unlabelled_losses():
+    torch.manual_seed(0)
+    model = make_rm(DiffAILConfig, hidden_dims=[32, 32])
+    obs, act = torch.randn(8, 6), torch.randn(8, 2)
+    torch.manual_seed(1)
+    logits = model.logits_normalized(obs, act)
+    torch.manual_seed(1)
+    t = model.schedule.antithetic_timesteps(8)
+    losses = denoising_loss(model.denoiser, model.schedule, torch.cat([obs, act], -1), t=t)
+    assert torch.allclose(logits, exp_neg_logit(losses), atol=1e-6)
+    assert model.logits_normalized(torch.randn(5, 6), torch.randn(5, 2)).shape == (5,)  # odd batch
+
+
+# --- learning on Maze ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def expert_and_random(maze_task, maze_dataset):
+    """Maze expert transitions and 2000 uniform-random-policy transitions."""
+    from lerobot_drail.data.load import load_expert_transitions
+
+    expert = load_expert_transitions(maze_dataset, task=maze_task)
+    env = maze_task.make_env()
+    rng = np.random.default_rng(0)
+    obs_list, act_list = [], []
+    obs, _ = env.reset(seed=0)
+    while len(obs_list) < 2000:
+        action = rng.uniform(-1, 1, size=2).astype(np.float32)
+        obs_list.append(obs)
+        act_list.append(action)
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            obs, _ = env.reset()
+    return expert.obs, expert.actions, torch.tensor(np.array(obs_list)), torch.tensor(np.array(act_list))
+
+
+@pytest.mark.parametrize(
+    ("config_cls", "kwargs", "steps"),
+    [
+        (GAILConfig, {}, 300),
+        (GAILGPConfig, {}, 300),
+        (WAILConfig, {"learning_rate": 1e-3}, 300),
+        (DiffAILConfig, {}, 800),
+    ],
+    ids=["gail", "gail_gp", "wail", "diffail"],
+)
+def test_reward_model_separates_expert_from_random_policy(expert_and_random, config_cls, kwargs, steps):
+    e_obs_raw, e_act, a_obs_raw, a_act = expert_and_random
+    torch.manual_seed(0)
+    model = make_rm(config_cls, **kwargs)
+    model.obs_normalizer.update(torch.cat([e_obs_raw, a_obs_raw]))
+    e_obs, a_obs = model.normalize_obs(e_obs_raw), model.normalize_obs(a_obs_raw)
+    optimizer = model.make_optimizer()
+    for _ in range(steps):
+        ie, ia = torch.randint(len(e_obs), (128,)), torch.randint(len(a_obs), (128,))
+        loss, _ = model.discriminator_loss_normalized(e_obs[ie], e_act[ie], a_obs[ia], a_act[ia])
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        r_expert = model.reward_normalized(e_obs[:1000], e_act[:1000]).mean().item()
+        r_agent = model.reward_normalized(a_obs[:1000], a_act[:1000]).mean().item()
+    # Rewards are logits (GAIL, DiffAIL) or critic values (WAIL): the expert's must be higher.
+    assert r_expert > r_agent + 1.0, (r_expert, r_agent)
+    if config_cls is not WAILConfig:
+        with torch.no_grad():
+            d_expert = torch.sigmoid(model.logits_normalized(e_obs[:1000], e_act[:1000])).mean().item()
+            d_agent = torch.sigmoid(model.logits_normalized(a_obs[:1000], a_act[:1000])).mean().item()
+        assert d_expert > d_agent + 0.25, (d_expert, d_agent)
+
+
+@pytest.mark.parametrize("config_cls", [GAILConfig, GAILGPConfig, WAILConfig, DiffAILConfig], ids=lambda c: c.__name__)
+def test_reward_model_save_load_round_trip(tmp_path, config_cls):
+    torch.manual_seed(0)
+    model = make_rm(config_cls, hidden_dims=[16, 16], learning_rate=3e-4)
+    model.obs_normalizer.update(torch.randn(50, 6))
+    model.save_pretrained(tmp_path)
+    loaded = type(model).from_pretrained(tmp_path, strict=True)
+    assert type(loaded.config) is config_cls and loaded.config.hidden_dims == [16, 16]
+    for (k, v), (k2, v2) in zip(model.state_dict().items(), loaded.state_dict().items(), strict=True):
+        assert k == k2 and torch.equal(v, v2)
+    batch = {"observation.state": torch.randn(4, 6), "action": torch.randn(4, 2)}
+    torch.manual_seed(9)
+    r1 = model.compute_reward(batch)
+    torch.manual_seed(9)
+    assert torch.equal(r1, loaded.compute_reward(batch))
+
+
+# --- the DDPM sampler ----------------------------------------------------------------------------
+
+
+class GaussianOracle(nn.Module):
+    """The exact epsilon predictor for data ~ N(mu, sigma^2 I), ignoring the condition."""
+
+    def __init__(self, schedule: DiffusionSchedule, mu: float, sigma: float, dim: int = 2):
+        super().__init__()
+        self.schedule, self.mu, self.sigma, self.data_dim = schedule, mu, sigma, dim
+
+    def forward(self, x_t, t, cond=None):
+        abar = self.schedule.alphas_cumprod[t, None].double()
+        var = abar * self.sigma**2 + 1 - abar
+        return ((1 - abar).sqrt() * (x_t.double() - abar.sqrt() * self.mu) / var).to(x_t.dtype)
+
+
+def test_ddpm_sampler_recovers_a_gaussian():
+    schedule = DiffusionSchedule(1000)
+    oracle = GaussianOracle(schedule, mu=0.5, sigma=0.2)
+    cond = torch.zeros(4000, 1)
+    full = ddpm_sample(oracle, schedule, cond, generator=torch.Generator().manual_seed(0))
+    assert full.shape == (4000, 2)
+    assert full.mean().item() == pytest.approx(0.5, abs=0.01)
+    assert full.std().item() == pytest.approx(0.2, rel=0.03)
+    # Respacing over all T steps is the full chain; with fewer steps the "fixed small"
+    # posterior variance under-disperses a little (about 0.175 instead of 0.2 at 50 steps).
+    same = ddpm_sample(oracle, schedule, cond, sampling_steps=1000, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(full, same)
+    strided = ddpm_sample(oracle, schedule, cond, sampling_steps=50, generator=torch.Generator().manual_seed(0))
+    assert strided.mean().item() == pytest.approx(0.5, abs=0.01)
+    assert 0.16 < strided.std().item() < 0.2
+
+
+def test_respaced_timesteps():
+    assert respaced_timesteps(1000, 1000) == list(range(1000))
+    steps = respaced_timesteps(1000, 10)
+    assert len(steps) == 10 and steps[0] == 0 and steps[-1] == 999 and steps == sorted(steps)
+    with pytest.raises(ValueError):
+        respaced_timesteps(1000, 0)
+
+
+# --- offline policies ----------------------------------------------------------------------------
+
+
+def offline_config(dataset, output_dir, method, **overrides) -> TrainConfig:
+    args = {
+        "dataset.root": str(dataset),
+        "dataset.repo_id": "test/maze_expert",
+        "output_dir": str(output_dir),
+        "policy.optimizer_lr": 1e-3,
+        "eval.n_episodes": 10,
+        "eval.n_envs": 10,
+        "progress": "false",
+    }
+    args.update(overrides)
+    return draccus.parse(TrainConfig, config_path=f"configs/maze/{method}.yaml", args=[f"--{k}={v}" for k, v in args.items()])
+
+
+class ZeroPolicy:
+    def reset(self) -> None:
+        pass
+
+    def select_action(self, batch):
+        return torch.zeros(batch["observation.state"].shape[0], 2)
+
+
+def zero_policy_success(maze_task) -> float:
+    return evaluate_policy(ZeroPolicy(), maze_task, n_episodes=10, seed=1000, n_envs=10)["overall"]["pc_success"]
+
+
+def metrics(run_dir):
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_bc_learns_and_round_trips(maze_task, maze_dataset, tmp_path):
+    torch.manual_seed(0)
+    result = train_offline(offline_config(maze_dataset, tmp_path / "bc", "bc", epochs=30))
+    records = metrics(tmp_path / "bc")
+    assert records[-1]["final"] and records[-1]["step"] == records[-2]["step"]
+    assert records[-2]["loss"] < 0.7 * records[0]["loss"]
+    assert records[-2]["lr"] < records[0]["lr"]  # linear decay
+    assert result.final_eval["overall"]["pc_success"] > zero_policy_success(maze_task)
+
+    # The checkpoint loads strictly, with the dataset's state statistics in its preprocessor.
+    policy, pre, post, step_dir = load_policy(result.run_dir)
+    assert step_dir == result.checkpoint and isinstance(policy, BCPolicy)
+    saved = load_file(str(result.checkpoint / "pretrained_model" / "model.safetensors"))
+    assert saved.keys() == policy.state_dict().keys()
+    normalizer = load_file(str(next((result.checkpoint / "pretrained_model").glob("policy_preprocessor_step_*_normalizer_processor.safetensors"))))
+    assert normalizer["observation.state.std"].gt(0.1).all()
+    reloaded = evaluate_policy(policy, maze_task, n_episodes=10, seed=1000, n_envs=10, preprocessor=pre, postprocessor=post)
+    assert reloaded["overall"]["pc_success"] == result.final_eval["overall"]["pc_success"]
+
+
+def test_diffusion_policy_learns_and_round_trips(maze_task, maze_dataset, tmp_path):
+    torch.manual_seed(0)
+    cfg = offline_config(
+        maze_dataset, tmp_path / "dp", "diffusion_mlp", epochs=60, **{"policy.sampling_steps": 10, "policy.hidden_dims": "[128,128,128]"}
+    )
+    result = train_offline(cfg)
+    records = metrics(tmp_path / "dp")
+    assert records[-2]["loss"] < 0.7 * records[0]["loss"]
+    assert result.final_eval["overall"]["pc_success"] > zero_policy_success(maze_task)
+
+    policy, pre, post, _ = load_policy(result.checkpoint)
+    assert isinstance(policy, DiffusionMLPPolicy) and policy.config.sampling_steps == 10
+    again = DiffusionMLPPolicy.from_pretrained(result.checkpoint / "pretrained_model", strict=True)
+    batch = pre({"observation.state": torch.randn(5, 6)})
+    torch.manual_seed(3)
+    a1 = policy.select_action(batch)
+    torch.manual_seed(3)
+    assert a1.shape == (5, 2) and torch.equal(a1, again.select_action(batch))
+    assert a1.abs().max() <= 1.0 + 1e-6  # clip_sample = 1 keeps the posterior mean in range
+
+
+def test_offline_resume_continues_exactly(maze_dataset, tmp_path):
+    overrides = {"epochs": 4, "save_every_epochs": 2, "eval.n_episodes": 2, "eval.n_envs": 2}
+    full = train_offline(offline_config(maze_dataset, tmp_path / "full", "bc", **overrides))
+    interrupted = tmp_path / "interrupted"
+    shutil.copytree(tmp_path / "full", interrupted, symlinks=True)
+    ckpts = sorted(p.name for p in (interrupted / "checkpoints").iterdir() if p.name != "last")
+    shutil.rmtree(interrupted / "checkpoints" / ckpts[-1])
+    (interrupted / "checkpoints" / "last").unlink()
+    (interrupted / "checkpoints" / "last").symlink_to(ckpts[0])
+    resumed = train_offline(offline_config(maze_dataset, interrupted, "bc", resume="true", **overrides))
+    a = load_file(str(full.checkpoint / "pretrained_model" / "model.safetensors"))
+    b = load_file(str(resumed.checkpoint / "pretrained_model" / "model.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert [m["epoch"] for m in metrics(interrupted)] == [1, 2, 3, 4, 4]
+
+
+def test_train_command_dispatches_offline(maze_dataset, tmp_path):
+    from lerobot_drail.scripts.train import main
+
+    out = tmp_path / "cli"
+    main(["--config_path=configs/maze/bc.yaml", f"--dataset.root={maze_dataset}", f"--output_dir={out}",
+          "--epochs=1", "--eval.n_episodes=2", "--eval.n_envs=2", "--progress=false"])
+    summary = json.loads((out / "checkpoints" / "last" / "pretrained_model" / "training_summary.json").read_text())
+    assert summary["method"] == "bc" and summary["env_steps"] == 0 and summary["epochs"] == 1
+    cfg = offline_config(maze_dataset, tmp_path / "ppo", "bc", epochs=1)
+    cfg.policy = PPOConfig()
+    with pytest.raises(ValueError, match="offline training"):
+        train_offline(cfg)
