@@ -7,6 +7,7 @@ prints expected failures as one `error: ...` line on stderr (no traceback) and e
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import sys
 from collections.abc import Callable, Sequence
@@ -38,7 +39,6 @@ INPUT_ERRORS: tuple[type[BaseException], ...] = (
 def import_task_modules() -> None:
     """Imports the task modules so that they register themselves."""
     importlib.import_module("lerobot_drail.tasks")
-    importlib.import_module("lerobot_drail.tasks.maze")
 
 
 def error_message(exc: BaseException) -> str:
@@ -47,6 +47,10 @@ def error_message(exc: BaseException) -> str:
         msg = str(exc.args[0])
     else:
         msg = str(exc) or type(exc).__name__
+    if isinstance(exc, DraccusException) and isinstance(exc.__cause__, ValueError | TypeError):
+        # draccus wraps a config's own validation error ("Couldn't instantiate class ..."): the
+        # cause says what is wrong.
+        msg = error_message(exc.__cause__)
     return " ".join(msg.split())
 
 
@@ -62,6 +66,10 @@ def run_cli(fn: Callable[..., Any], argv: Sequence[str] | None = None, prog: str
     if argv is not None:
         program = prog or (saved_argv[0] if saved_argv else "lerobot-drail")
         sys.argv = [program, *argv]
+    original_error = argparse.ArgumentParser.error
+    # argparse prints the whole usage (hundreds of lines for LeRobot's policy registry) before
+    # an unknown-flag error; one line and a pointer to --help is what a user needs.
+    argparse.ArgumentParser.error = _one_line_parse_error  # type: ignore[method-assign]
     try:
         fn()
     except CommandError as e:
@@ -76,6 +84,11 @@ def run_cli(fn: Callable[..., Any], argv: Sequence[str] | None = None, prog: str
         raise
     finally:
         sys.argv = saved_argv
+        argparse.ArgumentParser.error = original_error  # type: ignore[method-assign]
+
+
+def _one_line_parse_error(self: argparse.ArgumentParser, message: str) -> None:
+    fail(f"{message} (see --help)")
 
 
 def _raised_in_module(exc: BaseException, module: str) -> bool:
