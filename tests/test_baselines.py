@@ -382,3 +382,20 @@ def test_train_command_dispatches_offline(maze_dataset, tmp_path):
     cfg.policy = PPOConfig()
     with pytest.raises(ValueError, match="offline training"):
         train_offline(cfg)
+
+
+@pytest.mark.parametrize("method", ["gail", "gail_gp", "wail", "diffail"])
+def test_reward_model_plugs_into_the_adversarial_trainer(maze_dataset, tmp_path, method):
+    from lerobot_drail.rl.adversarial import train
+
+    args = {
+        "dataset.root": str(maze_dataset), "output_dir": str(tmp_path / "run"), "total_env_steps": 2 * 8 * 32,
+        "ppo.n_envs": 8, "ppo.n_steps": 32, "ppo.n_minibatches": 4, "ppo.n_epochs": 2, "reward_model.batch_size": 32,
+        "eval.n_episodes": 2, "eval.n_envs": 2, "eval.every_env_steps": 0, "progress": "false",
+    }
+    cfg = draccus.parse(TrainConfig, config_path=f"configs/maze/{method}.yaml", args=[f"--{k}={v}" for k, v in args.items()])
+    result = train(cfg)
+    assert json.loads((result.checkpoint / "reward_model" / "config.json").read_text())["type"] == method
+    first = metrics(tmp_path / "run")[0]
+    assert {"disc_loss", "d_expert", "d_agent", "policy_loss"} <= set(first)
+    assert ("grad_penalty" in first) == (method == "gail_gp")
