@@ -7,6 +7,7 @@ policy:
   hidden_dims: [64, 64]
   optimizer_lr: 0.0001       # eta_pi, decayed linearly to 0
   optimizer_eps: 1.0e-12
+  grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: gail
   # The table's "3 layers, hidden 64" counts Linear layers of the tanh MLP (its PPO rows say
@@ -27,7 +28,6 @@ ppo:
   clip_range: 0.2
   value_coef: 0.5
   entropy_coef: 0.0001
-  max_grad_norm: 0.5
 eval:
   n_episodes: 100
   n_envs: 10

@@ -12,8 +12,8 @@ from lerobot_drail.rl.rollout import Rollout
 
 @dataclass
 class PPOHyperparameters:
-    """The PPO settings of the paper (method-facts section 3); the learning rate and Adam eps
-    are the policy config's `optimizer_lr` / `optimizer_eps`."""
+    """The PPO settings of the paper (method-facts section 3); the learning rate, Adam eps and
+    gradient-norm clip are the policy config's `optimizer_lr`, `optimizer_eps`, `grad_clip_norm`."""
 
     n_envs: int = 32
     n_steps: int = 128
@@ -25,7 +25,6 @@ class PPOHyperparameters:
     clip_value_loss: bool = True
     value_coef: float = 0.5
     entropy_coef: float = 1e-4
-    max_grad_norm: float = 0.5
     normalize_advantages: bool = True
     linear_lr_decay: bool = True
 
@@ -124,7 +123,7 @@ def ppo_update(
             )
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
-            torch.nn.utils.clip_grad_norm_(params, hp.max_grad_norm, foreach=True)
+            torch.nn.utils.clip_grad_norm_(params, policy.config.grad_clip_norm, foreach=True)
             optimizer.step()
             for key, value in stats.items():
                 totals[key] = totals.get(key, 0.0) + value

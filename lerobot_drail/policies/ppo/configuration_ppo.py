@@ -5,18 +5,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import FeatureType, NormalizationMode
-from lerobot.optim.optimizers import AdamConfig
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.configs.types import NormalizationMode
+
+from lerobot_drail.policies.base import StatePolicyConfig
 
 
 @PreTrainedConfig.register_subclass("ppo")
 @dataclass
-class PPOConfig(PreTrainedConfig):
+class PPOConfig(StatePolicyConfig):
     """Separate actor and critic tanh MLPs over running-normalised states.
 
     The running observation normaliser lives inside the model (its buffers are saved in
-    model.safetensors), so LeRobot's processors are identity steps for this policy.
+    model.safetensors), so LeRobot's processors are identity steps for this policy. The
+    learning rate decays linearly to 0 in lerobot-drail-train.
     """
 
     hidden_dims: list[int] = field(default_factory=lambda: [64, 64])
@@ -27,8 +28,6 @@ class PPOConfig(PreTrainedConfig):
     stochastic_eval: bool = True
     optimizer_lr: float = 1e-4
     optimizer_eps: float = 1e-12
-    device: str | None = "cpu"
-    push_to_hub: bool = False
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
             "STATE": NormalizationMode.IDENTITY,
@@ -40,33 +39,5 @@ class PPOConfig(PreTrainedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not self.hidden_dims:
-            raise ValueError("ppo: hidden_dims must list at least one layer width")
         if self.activation not in ("tanh", "relu"):
             raise ValueError(f"ppo: activation must be 'tanh' or 'relu', got {self.activation!r}")
-
-    @property
-    def observation_delta_indices(self) -> None:
-        return None
-
-    @property
-    def action_delta_indices(self) -> None:
-        return None
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(lr=self.optimizer_lr, eps=self.optimizer_eps, grad_clip_norm=0.5)
-
-    def get_scheduler_preset(self) -> None:
-        return None
-
-    def validate_features(self) -> None:
-        if OBS_STATE not in self.input_features:
-            raise ValueError(f"ppo needs a '{OBS_STATE}' input feature, got {sorted(self.input_features)}")
-        if ACTION not in self.output_features:
-            raise ValueError(f"ppo needs an '{ACTION}' output feature")
-        if self.input_features[OBS_STATE].type is not FeatureType.STATE:
-            raise ValueError(f"ppo: '{OBS_STATE}' must be a STATE feature")
