@@ -141,13 +141,15 @@ class MetricsLog:
         self.file.close()
 
 
-def run_evaluation(policy: PPOPolicy, task: TaskSpec, cfg: TrainConfig) -> dict[str, Any]:
+def run_evaluation(policy: PPOPolicy, task: TaskSpec, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
     from lerobot_drail.evaluation import evaluate_policy
 
     # Evaluation draws its own random numbers so that it does not perturb training.
     with torch.random.fork_rng():
         torch.manual_seed(cfg.eval.seed)
-        return evaluate_policy(policy, task, n_episodes=cfg.eval.n_episodes, seed=cfg.eval.seed, n_envs=cfg.eval.n_envs)
+        return evaluate_policy(
+            policy, task, n_episodes=cfg.eval.n_episodes, seed=cfg.eval.seed, n_envs=cfg.eval.n_envs, progress=progress
+        )
 
 
 def train(cfg: TrainConfig) -> TrainResult:
@@ -259,17 +261,18 @@ def train(cfg: TrainConfig) -> TrainResult:
                 for key, value in record.items():
                     if isinstance(value, int | float):
                         writer.add_scalar(key, value, env_steps)
-            bar.update(steps_per_iteration)
             bar.set_postfix(
                 fps=f"{record['env_steps_per_s']:.0f}",
-                success="-" if record["train_success_rate"] is None else f"{record['train_success_rate']:.2f}",
+                train_success="-" if len(recent) < 20 else f"{record['train_success_rate']:.2f}",
                 eval=f"{last_eval['pc_success']:.1f}%" if last_eval else "-",
                 refresh=False,
             )
+            bar.update(steps_per_iteration)
             if done_iterations % save_every == 0 and done_iterations < n_iterations:
                 checkpoint_path = save(done_iterations, time.perf_counter() - start)
 
-        final_eval = run_evaluation(policy, task, cfg)
+        bar.close()
+        final_eval = run_evaluation(policy, task, cfg, progress=cfg.progress)
         last_eval = _eval_record(final_eval, n_iterations * steps_per_iteration)
         metrics.write({"env_steps": n_iterations * steps_per_iteration, "iteration": n_iterations, "final": True,
                        **{f"eval_{k}": v for k, v in last_eval.items() if k != "env_steps"}})

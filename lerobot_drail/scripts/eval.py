@@ -40,6 +40,8 @@ class PolicyRef:
     path: str = ""
     # Torch device to run the policy on.
     device: str = "cpu"
+    # Override the policy's own choice of stochastic vs. mean actions (ppo: stochastic_eval).
+    stochastic_eval: bool | None = None
 
 
 @dataclass
@@ -143,6 +145,10 @@ def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
 
     policy, pre, post, checkpoint_dir = load_policy(folder, device=cfg.policy.device)
     check_policy_task(policy, task, cfg.policy.path, trained_task)
+    if cfg.policy.stochastic_eval is not None:
+        if not hasattr(policy.config, "stochastic_eval"):
+            raise ValueError(f"--policy.stochastic_eval: a {policy.config.type} policy has no such option")
+        policy.config.stochastic_eval = cfg.policy.stochastic_eval
     policy_type = policy.config.type
     out = Path(cfg.output_dir) if cfg.output_dir else default_output_dir(task.name, policy_type)
 
