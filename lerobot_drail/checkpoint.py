@@ -44,7 +44,9 @@ def write_json_atomic(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
-def save_policy(policy: PreTrainedPolicy, directory: Path, dataset_stats: dict[str, Any] | None = None) -> None:
+def save_policy(
+    policy: PreTrainedPolicy, directory: Path, dataset_stats: dict[str, Any] | None = None
+) -> None:
     """Policy weights + config + LeRobot processors (so lerobot-eval can load it as is).
 
     `dataset_stats` are written into the processors' normalisers (policies that normalise
@@ -77,7 +79,9 @@ def save_checkpoint(
     if tmp.exists():
         shutil.rmtree(tmp)
     try:
-        _write_checkpoint(tmp, policy, reward_model, train_config, summary, optimizers, tensors, state, dataset_stats)
+        _write_checkpoint(
+            tmp, policy, reward_model, train_config, summary, optimizers, tensors, state, dataset_stats
+        )
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -115,7 +119,9 @@ def _write_checkpoint(
     training_state.mkdir()
     save_optimizer_state(optimizers, training_state)
     save_rng_state(training_state)
-    save_file({k: v.contiguous() for k, v in tensors.items()}, str(training_state / "loop_tensors.safetensors"))
+    save_file(
+        {k: v.contiguous() for k, v in tensors.items()}, str(training_state / "loop_tensors.safetensors")
+    )
     (training_state / "loop_state.json").write_text(json.dumps(state))
 
 

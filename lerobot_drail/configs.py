@@ -52,7 +52,9 @@ class TrainConfig:
     task: str = "maze"
     dataset: DatasetSettings = field(default_factory=DatasetSettings)
     policy: PreTrainedConfig = field(default_factory=PPOConfig)
-    reward_model: RewardModelConfig | None = field(default_factory=DrailConfig)  # None: offline (bc, diffusion_mlp)
+    reward_model: RewardModelConfig | None = field(
+        default_factory=DrailConfig
+    )  # None: offline (bc, diffusion_mlp)
     ppo: PPOHyperparameters = field(default_factory=PPOHyperparameters)
     eval: EvalSettings = field(default_factory=EvalSettings)
     total_env_steps: int = 25_000_000
@@ -62,6 +64,9 @@ class TrainConfig:
     resume: bool = False
     save_every_env_steps: int = 1_000_000
     torch_threads: int = 1
+    # torch.compile the PPO minibatch loss (faster updates after ~20 s of compilation; needs a
+    # C++ compiler). Off by default.
+    compile: bool = False
     progress: bool = True
     tensorboard: bool = False
     # Offline training only (reward_model: null): passes over the dataset, minibatch size,

@@ -13,7 +13,9 @@ import torch
 from torch import nn
 
 
-def cosine_betas(num_steps: int = 1000, s: float = 0.008, beta_min: float = 1e-4, beta_max: float = 0.9999) -> torch.Tensor:
+def cosine_betas(
+    num_steps: int = 1000, s: float = 0.008, beta_min: float = 1e-4, beta_max: float = 0.9999
+) -> torch.Tensor:
     """Nichol & Dhariwal's cosine schedule, betas clipped to [beta_min, beta_max]."""
     t = torch.arange(num_steps + 1, dtype=torch.float64) / num_steps
     alpha_bar = torch.cos((t + s) / (1 + s) * math.pi / 2) ** 2
@@ -32,7 +34,9 @@ class DiffusionSchedule(nn.Module):
         self.register_buffer("betas", betas.float(), persistent=False)
         self.register_buffer("alphas_cumprod", alphas_cumprod.float(), persistent=False)
         self.register_buffer("sqrt_alphas_cumprod", alphas_cumprod.sqrt().float(), persistent=False)
-        self.register_buffer("sqrt_one_minus_alphas_cumprod", (1 - alphas_cumprod).sqrt().float(), persistent=False)
+        self.register_buffer(
+            "sqrt_one_minus_alphas_cumprod", (1 - alphas_cumprod).sqrt().float(), persistent=False
+        )
 
     def antithetic_timesteps(self, n: int, device: torch.device | None = None) -> torch.Tensor:
         """n timesteps uniform on {0..T-1}; the second half mirrors the first (T-1-t). n must be even."""

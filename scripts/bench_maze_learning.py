@@ -26,13 +26,23 @@ def run_dir(runs: Path, seed: int) -> Path:
     return runs / f"seed{seed}"
 
 
-def launch(config: str, seed: int, runs: Path, total: int, eval_every: int, extra: list[str]) -> subprocess.Popen:
+def launch(
+    config: str, seed: int, runs: Path, total: int, eval_every: int, extra: list[str]
+) -> subprocess.Popen:
     out = run_dir(runs, seed)
     resume = (out / "checkpoints" / "last").exists()
     cmd = [
-        sys.executable, "-m", "lerobot_drail.scripts.train", f"--config_path={config}", f"--seed={seed}",
-        f"--total_env_steps={total}", f"--eval.every_env_steps={eval_every}", f"--save_every_env_steps={eval_every}",
-        f"--output_dir={out}", "--progress=false", *extra,
+        sys.executable,
+        "-m",
+        "lerobot_drail.scripts.train",
+        f"--config_path={config}",
+        f"--seed={seed}",
+        f"--total_env_steps={total}",
+        f"--eval.every_env_steps={eval_every}",
+        f"--save_every_env_steps={eval_every}",
+        f"--output_dir={out}",
+        "--progress=false",
+        *extra,
     ]
     if resume:
         cmd.append("--resume=true")
@@ -56,7 +66,11 @@ def eval_curve(metrics_path: Path) -> list[tuple[int, float, float]]:
 
 
 def report(runs: Path, seeds: list[int], out: Path, title: str, command: str) -> None:
-    curves = {s: eval_curve(run_dir(runs, s) / "metrics.jsonl") for s in seeds if (run_dir(runs, s) / "metrics.jsonl").exists()}
+    curves = {
+        s: eval_curve(run_dir(runs, s) / "metrics.jsonl")
+        for s in seeds
+        if (run_dir(runs, s) / "metrics.jsonl").exists()
+    }
     steps = sorted({p[0] for c in curves.values() for p in c})
     rows = []
     for step in steps:
@@ -64,18 +78,39 @@ def report(runs: Path, seeds: list[int], out: Path, title: str, command: str) ->
         walls = [p[2] for c in curves.values() for p in c if p[0] == step]
         mean = statistics.fmean(values)
         std = statistics.pstdev(values) if len(values) > 1 else 0.0
-        rows.append({"env_steps": step, "mean": mean, "std": std, "n_seeds": len(values), "per_seed": values,
-                     "wall_time_s": statistics.fmean(walls)})
+        rows.append(
+            {
+                "env_steps": step,
+                "mean": mean,
+                "std": std,
+                "n_seeds": len(values),
+                "per_seed": values,
+                "wall_time_s": statistics.fmean(walls),
+            }
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     machine = f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}"
-    (out.with_suffix(".json")).write_text(json.dumps({"title": title, "command": command, "machine": machine,
-                                                      "seeds": seeds, "rows": rows}, indent=2))
-    lines = [f"# {title}", "", f"Command: `{command}`", "", f"Machine: {machine}. Each point: 100 evaluation "
-             "episodes (stochastic policy, seeds 1000..1099, all 26 cells), mean +- std over seeds.", "",
-             "| env steps | success rate (%) | seeds | per seed | mean wall time (s) |", "|---:|---:|---:|---|---:|"]
+    (out.with_suffix(".json")).write_text(
+        json.dumps(
+            {"title": title, "command": command, "machine": machine, "seeds": seeds, "rows": rows}, indent=2
+        )
+    )
+    lines = [
+        f"# {title}",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Machine: {machine}. Each point: 100 evaluation "
+        "episodes (stochastic policy, seeds 1000..1099, all 26 cells), mean +- std over seeds.",
+        "",
+        "| env steps | success rate (%) | seeds | per seed | mean wall time (s) |",
+        "|---:|---:|---:|---|---:|",
+    ]
     for r in rows:
         per_seed = ", ".join(f"{v:.0f}" for v in r["per_seed"])
-        lines.append(f"| {r['env_steps']:,} | {r['mean']:.1f} +- {r['std']:.1f} | {r['n_seeds']} | {per_seed} | {r['wall_time_s']:.0f} |")
+        lines.append(
+            f"| {r['env_steps']:,} | {r['mean']:.1f} +- {r['std']:.1f} | {r['n_seeds']} | {per_seed} | {r['wall_time_s']:.0f} |"
+        )
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     import matplotlib
 
@@ -90,8 +125,13 @@ def report(runs: Path, seeds: list[int], out: Path, title: str, command: str) ->
         means = [r["mean"] for r in rows]
         stds = [r["std"] for r in rows]
         ax.plot(xs, means, color="k", lw=2, label="mean")
-        ax.fill_between(xs, [m - s for m, s in zip(means, stds, strict=True)],
-                        [m + s for m, s in zip(means, stds, strict=True)], color="k", alpha=0.1)
+        ax.fill_between(
+            xs,
+            [m - s for m, s in zip(means, stds, strict=True)],
+            [m + s for m, s in zip(means, stds, strict=True)],
+            color="k",
+            alpha=0.1,
+        )
     ax.set_xlabel("env steps")
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 100)

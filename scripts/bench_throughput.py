@@ -25,14 +25,16 @@ import torch
 import lerobot_drail  # noqa: F401
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.rl.adversarial import configure_models, load_expert, relabel_rewards, update_discriminator
-from lerobot_drail.rl.ppo import ppo_update
+from lerobot_drail.rl.ppo import ppo_loss, ppo_update
 from lerobot_drail.rl.rollout import RolloutCollector
 from lerobot_drail.tasks import get_task
 
 
 def raw_rate(envs, steps: int, rng: np.random.Generator) -> float:
     space = envs.single_action_space
-    actions = rng.uniform(space.low, space.high, size=(steps, envs.num_envs, space.shape[0])).astype(np.float32)
+    actions = rng.uniform(space.low, space.high, size=(steps, envs.num_envs, space.shape[0])).astype(
+        np.float32
+    )
     start = time.perf_counter()
     for a in actions:
         envs.step(a)
@@ -60,7 +62,9 @@ def main() -> None:
     policy, reward_model = configure_models(cfg, task)
     envs = task.make_batched_env(hp.n_envs)
     collector = RolloutCollector(envs, policy, hp.n_steps, seed=0)
-    policy_opt = torch.optim.Adam(policy.parameters(), lr=cfg.policy.optimizer_lr, eps=cfg.policy.optimizer_eps, fused=True)
+    policy_opt = torch.optim.Adam(
+        policy.parameters(), lr=cfg.policy.optimizer_lr, eps=cfg.policy.optimizer_eps, fused=True
+    )
     disc_opt = reward_model.make_optimizer()
     running_return = torch.zeros(hp.n_envs)
     raw_envs = task.make_batched_env(hp.n_envs)
@@ -71,6 +75,8 @@ def main() -> None:
     )
     sync.reset(seed=2)
 
+    loss_fn = torch.compile(ppo_loss, dynamic=False) if cfg.compile else ppo_loss
+
     def train_round(n: int) -> dict[str, float]:
         phases = {"rollout": 0.0, "discriminator": 0.0, "relabel": 0.0, "ppo": 0.0}
         start = time.perf_counter()
@@ -78,11 +84,13 @@ def main() -> None:
             t0 = time.perf_counter()
             rollout = collector.collect()
             t1 = time.perf_counter()
-            update_discriminator(reward_model, disc_opt, policy.obs_normalizer.normalize(expert.obs), expert.actions, rollout)
+            update_discriminator(
+                reward_model, disc_opt, policy.obs_normalizer.normalize(expert.obs), expert.actions, rollout
+            )
             t2 = time.perf_counter()
             relabel_rewards(reward_model, rollout, running_return)
             t3 = time.perf_counter()
-            ppo_update(policy, policy_opt, rollout, hp)
+            ppo_update(policy, policy_opt, rollout, hp, loss_fn)
             t4 = time.perf_counter()
             for k, dt in zip(phases, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
                 phases[k] += dt / n
@@ -97,15 +105,23 @@ def main() -> None:
         sync_rate = raw_rate(sync, 2 * hp.n_steps, rng)
         tr = train_round(args.iterations)
         rounds.append({"raw_steps_per_s": raw, "sync_vector_env_steps_per_s": sync_rate, **tr})
-        print(f"round {r}: raw {raw:.0f}/s, SyncVectorEnv {sync_rate:.0f}/s, training {tr['steps_per_s']:.0f}/s "
-              f"(ratio {tr['steps_per_s'] / raw:.3f})", flush=True)
+        print(
+            f"round {r}: raw {raw:.0f}/s, SyncVectorEnv {sync_rate:.0f}/s, training {tr['steps_per_s']:.0f}/s "
+            f"(ratio {tr['steps_per_s'] / raw:.3f})",
+            flush=True,
+        )
     med = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
     ratios = [r["steps_per_s"] / r["raw_steps_per_s"] for r in rounds]
     result = {
         "command": "python " + " ".join(sys.argv),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, 1 thread",
-        "task": task.name, "method": cfg.method, "n_envs": hp.n_envs, "n_steps": hp.n_steps,
-        "rounds": rounds, "median": med, "ratio_median": statistics.median(ratios),
+        "task": task.name,
+        "method": cfg.method,
+        "n_envs": hp.n_envs,
+        "n_steps": hp.n_steps,
+        "rounds": rounds,
+        "median": med,
+        "ratio_median": statistics.median(ratios),
         "load_average": os.getloadavg(),
     }
     out = Path(args.out)
@@ -113,17 +129,28 @@ def main() -> None:
     out.with_suffix(".json").write_text(json.dumps(result, indent=2))
     per_iter = sum(med[k] for k in ("rollout", "discriminator", "relabel", "ppo"))
     lines = [
-        f"# Training throughput: {cfg.method} + PPO on {task.name}", "",
-        f"Command: `{result['command']}`", "", f"Machine: {result['machine']}; load average at the end "
+        f"# Training throughput: {cfg.method} + PPO on {task.name}"
+        + (" (compiled PPO loss)" if cfg.compile else ""),
+        "",
+        f"Command: `{result['command']}`",
+        "",
+        f"Machine: {result['machine']}; load average at the end "
         f"{result['load_average'][0]:.2f}. Medians over {args.rounds} interleaved rounds "
-        f"({args.iterations} iterations of {hp.n_envs} envs x {hp.n_steps} steps each).", "",
-        "| measure | env steps/s |", "|---|---:|",
+        f"({args.iterations} iterations of {hp.n_envs} envs x {hp.n_steps} steps each).",
+        "",
+        "| measure | env steps/s |",
+        "|---|---:|",
         f"| raw batched env, random actions ({hp.n_envs} envs) | {med['raw_steps_per_s']:.0f} |",
         f"| gymnasium SyncVectorEnv, same envs (reference) | {med['sync_vector_env_steps_per_s']:.0f} |",
         f"| training (rollout + discriminator + relabel + PPO) | {med['steps_per_s']:.0f} |",
-        f"| **ratio training / raw** | **{result['ratio_median']:.3f}** |", "",
-        "| phase of one iteration | seconds | share |", "|---|---:|---:|",
-        *[f"| {k} | {med[k]:.3f} | {med[k] / per_iter:.0%} |" for k in ("rollout", "discriminator", "relabel", "ppo")],
+        f"| **ratio training / raw** | **{result['ratio_median']:.3f}** |",
+        "",
+        "| phase of one iteration | seconds | share |",
+        "|---|---:|---:|",
+        *[
+            f"| {k} | {med[k]:.3f} | {med[k] / per_iter:.0%} |"
+            for k in ("rollout", "discriminator", "relabel", "ppo")
+        ],
     ]
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -39,7 +39,12 @@ def make_run_checkpoint(
         "policy_type": "ppo",
         "env_steps": 1000,
         "seed": seed,
-        "dataset": {"repo_id": "lerobot_drail/maze_expert", "root": "/data/maze", "n_episodes": 100, "n_transitions": 9000},
+        "dataset": {
+            "repo_id": "lerobot_drail/maze_expert",
+            "root": "/data/maze",
+            "n_episodes": 100,
+            "n_transitions": 9000,
+        },
         "wall_time_s": 1.0,
         "command": f"lerobot-drail-train --config_path=configs/{task}/drail.yaml --seed={seed}",
         "lerobot_drail_version": "0.1.0",

@@ -109,7 +109,9 @@ def test_gradient_penalty_of_a_linear_discriminator():
     # Plain GAIL adds nothing.
     plain = make_rm(GAILConfig)
     plain.net = linear_net(w, bias=0.3)
-    assert plain.discriminator_loss_normalized(e_obs, e_act, a_obs, a_act)[0].item() == pytest.approx(bce.item(), rel=1e-5)
+    assert plain.discriminator_loss_normalized(e_obs, e_act, a_obs, a_act)[0].item() == pytest.approx(
+        bce.item(), rel=1e-5
+    )
 
 
 def test_gradient_penalty_state_only_uses_the_state():
@@ -132,7 +134,9 @@ def test_wail_loss_with_transport_regulariser():
     assert stats["wasserstein"] == pytest.approx(1.0, rel=1e-6)
     no_reg = make_rm(WAILConfig)
     no_reg.net = model.net
-    assert no_reg.discriminator_loss_normalized(x_e[:, :6], x_e[:, 6:], x_a[:, :6], x_a[:, 6:])[0].item() == pytest.approx(-1.0)
+    assert no_reg.discriminator_loss_normalized(x_e[:, :6], x_e[:, 6:], x_a[:, :6], x_a[:, 6:])[
+        0
+    ].item() == pytest.approx(-1.0)
     # The reward is D itself plus the offset.
     offset = make_rm(WAILConfig, reward_offset=20.0)
     offset.net = model.net
@@ -222,7 +226,9 @@ def test_reward_model_separates_expert_from_random_policy(expert_and_random, con
         assert d_expert > d_agent + 0.25, (d_expert, d_agent)
 
 
-@pytest.mark.parametrize("config_cls", [GAILConfig, GAILGPConfig, WAILConfig, DiffAILConfig], ids=lambda c: c.__name__)
+@pytest.mark.parametrize(
+    "config_cls", [GAILConfig, GAILGPConfig, WAILConfig, DiffAILConfig], ids=lambda c: c.__name__
+)
 def test_reward_model_save_load_round_trip(tmp_path, config_cls):
     torch.manual_seed(0)
     model = make_rm(config_cls, hidden_dims=[16, 16], learning_rate=3e-4)
@@ -265,9 +271,13 @@ def test_ddpm_sampler_recovers_a_gaussian():
     assert full.std().item() == pytest.approx(0.2, rel=0.03)
     # Respacing over all T steps is the full chain; with fewer steps the "fixed small"
     # posterior variance under-disperses a little (about 0.175 instead of 0.2 at 50 steps).
-    same = ddpm_sample(oracle, schedule, cond, sampling_steps=1000, generator=torch.Generator().manual_seed(0))
+    same = ddpm_sample(
+        oracle, schedule, cond, sampling_steps=1000, generator=torch.Generator().manual_seed(0)
+    )
     assert torch.equal(full, same)
-    strided = ddpm_sample(oracle, schedule, cond, sampling_steps=50, generator=torch.Generator().manual_seed(0))
+    strided = ddpm_sample(
+        oracle, schedule, cond, sampling_steps=50, generator=torch.Generator().manual_seed(0)
+    )
     assert strided.mean().item() == pytest.approx(0.5, abs=0.01)
     assert 0.16 < strided.std().item() < 0.2
 
@@ -294,7 +304,9 @@ def offline_config(dataset, output_dir, method, **overrides) -> TrainConfig:
         "progress": "false",
     }
     args.update(overrides)
-    return draccus.parse(TrainConfig, config_path=f"configs/maze/{method}.yaml", args=[f"--{k}={v}" for k, v in args.items()])
+    return draccus.parse(
+        TrainConfig, config_path=f"configs/maze/{method}.yaml", args=[f"--{k}={v}" for k, v in args.items()]
+    )
 
 
 class ZeroPolicy:
@@ -306,7 +318,9 @@ class ZeroPolicy:
 
 
 def zero_policy_success(maze_task) -> float:
-    return evaluate_policy(ZeroPolicy(), maze_task, n_episodes=10, seed=1000, n_envs=10)["overall"]["pc_success"]
+    return evaluate_policy(ZeroPolicy(), maze_task, n_episodes=10, seed=1000, n_envs=10)["overall"][
+        "pc_success"
+    ]
 
 
 def metrics(run_dir):
@@ -327,16 +341,30 @@ def test_bc_learns_and_round_trips(maze_task, maze_dataset, tmp_path):
     assert step_dir == result.checkpoint and isinstance(policy, BCPolicy)
     saved = load_file(str(result.checkpoint / "pretrained_model" / "model.safetensors"))
     assert saved.keys() == policy.state_dict().keys()
-    normalizer = load_file(str(next((result.checkpoint / "pretrained_model").glob("policy_preprocessor_step_*_normalizer_processor.safetensors"))))
+    normalizer = load_file(
+        str(
+            next(
+                (result.checkpoint / "pretrained_model").glob(
+                    "policy_preprocessor_step_*_normalizer_processor.safetensors"
+                )
+            )
+        )
+    )
     assert normalizer["observation.state.std"].gt(0.1).all()
-    reloaded = evaluate_policy(policy, maze_task, n_episodes=10, seed=1000, n_envs=10, preprocessor=pre, postprocessor=post)
+    reloaded = evaluate_policy(
+        policy, maze_task, n_episodes=10, seed=1000, n_envs=10, preprocessor=pre, postprocessor=post
+    )
     assert reloaded["overall"]["pc_success"] == result.final_eval["overall"]["pc_success"]
 
 
 def test_diffusion_policy_learns_and_round_trips(maze_task, maze_dataset, tmp_path):
     torch.manual_seed(0)
     cfg = offline_config(
-        maze_dataset, tmp_path / "dp", "diffusion_mlp", epochs=60, **{"policy.sampling_steps": 10, "policy.hidden_dims": "[128,128,128]"}
+        maze_dataset,
+        tmp_path / "dp",
+        "diffusion_mlp",
+        epochs=60,
+        **{"policy.sampling_steps": 10, "policy.hidden_dims": "[128,128,128]"},
     )
     result = train_offline(cfg)
     records = metrics(tmp_path / "dp")
@@ -374,9 +402,20 @@ def test_train_command_dispatches_offline(maze_dataset, tmp_path):
     from lerobot_drail.scripts.train import main
 
     out = tmp_path / "cli"
-    main(["--config_path=configs/maze/bc.yaml", f"--dataset.root={maze_dataset}", f"--output_dir={out}",
-          "--epochs=1", "--eval.n_episodes=2", "--eval.n_envs=2", "--progress=false"])
-    summary = json.loads((out / "checkpoints" / "last" / "pretrained_model" / "training_summary.json").read_text())
+    main(
+        [
+            "--config_path=configs/maze/bc.yaml",
+            f"--dataset.root={maze_dataset}",
+            f"--output_dir={out}",
+            "--epochs=1",
+            "--eval.n_episodes=2",
+            "--eval.n_envs=2",
+            "--progress=false",
+        ]
+    )
+    summary = json.loads(
+        (out / "checkpoints" / "last" / "pretrained_model" / "training_summary.json").read_text()
+    )
     assert summary["method"] == "bc" and summary["env_steps"] == 0 and summary["epochs"] == 1
     cfg = offline_config(maze_dataset, tmp_path / "ppo", "bc", epochs=1)
     cfg.policy = PPOConfig()
@@ -389,11 +428,22 @@ def test_reward_model_plugs_into_the_adversarial_trainer(maze_dataset, tmp_path,
     from lerobot_drail.rl.adversarial import train
 
     args = {
-        "dataset.root": str(maze_dataset), "output_dir": str(tmp_path / "run"), "total_env_steps": 2 * 8 * 32,
-        "ppo.n_envs": 8, "ppo.n_steps": 32, "ppo.n_minibatches": 4, "ppo.n_epochs": 2, "reward_model.batch_size": 32,
-        "eval.n_episodes": 2, "eval.n_envs": 2, "eval.every_env_steps": 0, "progress": "false",
+        "dataset.root": str(maze_dataset),
+        "output_dir": str(tmp_path / "run"),
+        "total_env_steps": 2 * 8 * 32,
+        "ppo.n_envs": 8,
+        "ppo.n_steps": 32,
+        "ppo.n_minibatches": 4,
+        "ppo.n_epochs": 2,
+        "reward_model.batch_size": 32,
+        "eval.n_episodes": 2,
+        "eval.n_envs": 2,
+        "eval.every_env_steps": 0,
+        "progress": "false",
     }
-    cfg = draccus.parse(TrainConfig, config_path=f"configs/maze/{method}.yaml", args=[f"--{k}={v}" for k, v in args.items()])
+    cfg = draccus.parse(
+        TrainConfig, config_path=f"configs/maze/{method}.yaml", args=[f"--{k}={v}" for k, v in args.items()]
+    )
     result = train(cfg)
     assert json.loads((result.checkpoint / "reward_model" / "config.json").read_text())["type"] == method
     first = metrics(tmp_path / "run")[0]

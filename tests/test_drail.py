@@ -147,7 +147,9 @@ def test_discriminator_separates_expert_from_random_policy(maze_task, maze_datas
     optimizer = model.make_optimizer()
     for _ in range(700):
         ie, ia = torch.randint(len(e_obs), (128,)), torch.randint(len(a_obs), (128,))
-        loss, stats = model.discriminator_loss_normalized(e_obs[ie], expert.actions[ie], a_obs[ia], agent_act[ia])
+        loss, stats = model.discriminator_loss_normalized(
+            e_obs[ie], expert.actions[ie], a_obs[ia], agent_act[ia]
+        )
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()

@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from lerobot_drail.evaluation import load_policy
-from lerobot_drail.scripts import convert, eval as eval_cmd, push, train
+from lerobot_drail.scripts import convert, push, train
+from lerobot_drail.scripts import eval as eval_cmd
 
 
 @pytest.mark.filterwarnings("ignore")
@@ -18,18 +19,30 @@ def test_maze_end_to_end(tmp_path, monkeypatch, capsys):
     convert.main(["--task=maze", f"--root={dataset}", "--repo_id=test/maze_expert", "--n_episodes=10"])
     assert (dataset / "meta" / "info.json").exists() and (dataset / "README.md").exists()
 
-    train.main([
-        "--config_path=configs/maze/drail.yaml", f"--dataset.root={dataset}", "--dataset.repo_id=test/maze_expert",
-        f"--output_dir={run}", "--total_env_steps=2048", "--ppo.n_envs=8", "--ppo.n_steps=128",
-        "--ppo.n_minibatches=8", "--eval.n_episodes=4", "--eval.n_envs=4", "--save_every_env_steps=1024",
-        "--progress=false",
-    ])
+    train.main(
+        [
+            "--config_path=configs/maze/drail.yaml",
+            f"--dataset.root={dataset}",
+            "--dataset.repo_id=test/maze_expert",
+            f"--output_dir={run}",
+            "--total_env_steps=2048",
+            "--ppo.n_envs=8",
+            "--ppo.n_steps=128",
+            "--ppo.n_minibatches=8",
+            "--eval.n_episodes=4",
+            "--eval.n_envs=4",
+            "--save_every_env_steps=1024",
+            "--progress=false",
+        ]
+    )
     out = capsys.readouterr().out
     assert "final evaluation: success" in out
     last = run / "checkpoints" / "last"
     assert last.resolve().name == "000002048"
 
-    eval_cmd.main([f"--policy.path={last}", "--n_episodes=6", "--n_envs=3", f"--output_dir={tmp_path / 'eval'}"])
+    eval_cmd.main(
+        [f"--policy.path={last}", "--n_episodes=6", "--n_envs=3", f"--output_dir={tmp_path / 'eval'}"]
+    )
     eval_info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert eval_info["overall"]["n_episodes"] == 6
     assert [e["seed"] for e in eval_info["per_episode"]] == list(range(1000, 1006))
@@ -47,4 +60,6 @@ def test_maze_end_to_end(tmp_path, monkeypatch, capsys):
         assert torch.equal(a, b), k
     obs = torch.randn(5, 6)
     policy.config.stochastic_eval = trained.config.stochastic_eval = False
-    assert torch.equal(policy.select_action({"observation.state": obs}), trained.select_action({"observation.state": obs}))
+    assert torch.equal(
+        policy.select_action({"observation.state": obs}), trained.select_action({"observation.state": obs})
+    )

@@ -9,7 +9,9 @@ from lerobot_drail.nn import RunningMeanStd
 
 def test_running_mean_std_matches_batch_moments():
     torch.manual_seed(0)
-    data = torch.randn(1000, 3, dtype=torch.float64) * torch.tensor([1.0, 2.0, 0.5]) + torch.tensor([3.0, -1.0, 0.0])
+    data = torch.randn(1000, 3, dtype=torch.float64) * torch.tensor([1.0, 2.0, 0.5]) + torch.tensor(
+        [3.0, -1.0, 0.0]
+    )
     rms = RunningMeanStd(3, epsilon=0.0)
     for chunk in data.split(37):
         rms.update(chunk)

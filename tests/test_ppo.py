@@ -82,7 +82,9 @@ def test_saved_policy_acts_exactly_as_trained(tmp_path):
     policy.save_pretrained(tmp_path)
     loaded = PPOPolicy.from_pretrained(tmp_path, strict=True)
     obs = torch.randn(8, 6) * 3 + 1
-    assert torch.equal(policy.select_action({"observation.state": obs}), loaded.select_action({"observation.state": obs}))
+    assert torch.equal(
+        policy.select_action({"observation.state": obs}), loaded.select_action({"observation.state": obs})
+    )
     assert torch.equal(loaded.obs_normalizer.mean, policy.obs_normalizer.mean)
     expected_mean, _ = policy.forward_normalized(policy.obs_normalizer.normalize(obs))
     assert torch.allclose(loaded.select_action({"observation.state": obs}), expected_mean)

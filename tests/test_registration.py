@@ -9,7 +9,12 @@ def test_distribution_name_matches_lerobot_plugin_prefix():
     dist = importlib.metadata.distribution("lerobot_policy_drail")
     assert dist.metadata["Name"] == "lerobot_policy_drail"
     scripts = {ep.name for ep in dist.entry_points if ep.group == "console_scripts"}
-    assert {"lerobot-drail-convert", "lerobot-drail-train", "lerobot-drail-eval", "lerobot-drail-push"} <= scripts
+    assert {
+        "lerobot-drail-convert",
+        "lerobot-drail-train",
+        "lerobot-drail-eval",
+        "lerobot-drail-push",
+    } <= scripts
 
 
 def test_lerobot_plugin_discovery_registers_everything():

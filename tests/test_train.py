@@ -33,7 +33,9 @@ def tiny_config(dataset, output_dir, **overrides) -> TrainConfig:
         "progress": "false",
     }
     args.update(overrides)
-    return draccus.parse(TrainConfig, config_path="configs/maze/drail.yaml", args=[f"--{k}={v}" for k, v in args.items()])
+    return draccus.parse(
+        TrainConfig, config_path="configs/maze/drail.yaml", args=[f"--{k}={v}" for k, v in args.items()]
+    )
 
 
 def policy_weights(checkpoint):
@@ -46,14 +48,22 @@ def test_training_writes_lerobot_run_folder(maze_dataset, tmp_path):
     assert sorted(p.name for p in ckpts.iterdir()) == ["000000256", "000000512", "000000768", "last"]
     assert (ckpts / "last").resolve() == result.checkpoint
     pretrained = result.checkpoint / "pretrained_model"
-    for name in ("config.json", "model.safetensors", "train_config.json", "training_summary.json", "policy_preprocessor.json"):
+    for name in (
+        "config.json",
+        "model.safetensors",
+        "train_config.json",
+        "training_summary.json",
+        "policy_preprocessor.json",
+    ):
         assert (pretrained / name).exists(), name
     assert (result.checkpoint / "reward_model" / "model.safetensors").exists()
     summary = json.loads((pretrained / "training_summary.json").read_text())
     assert summary["task"] == "maze" and summary["method"] == "drail" and summary["env_steps"] == 768
     metrics = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     assert [m["env_steps"] for m in metrics] == [256, 512, 768, 768]
-    assert {"disc_loss", "d_expert", "policy_loss", "env_steps_per_s", "train_success_rate"} <= set(metrics[0])
+    assert {"disc_loss", "d_expert", "policy_loss", "env_steps_per_s", "train_success_rate"} <= set(
+        metrics[0]
+    )
     assert "eval_pc_success" in metrics[-1]
     eval_info = json.loads((result.checkpoint / "eval_info.json").read_text())
     assert eval_info["overall"]["n_episodes"] == 2
@@ -111,7 +121,10 @@ def test_existing_run_without_resume_and_resume_without_run(maze_dataset, tmp_pa
 
 def run_cli(*args):
     return subprocess.run(
-        [sys.executable, "-m", "lerobot_drail.scripts.train", *args], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "lerobot_drail.scripts.train", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
 
 
@@ -148,12 +161,42 @@ def test_cli_dataset_of_wrong_dims(tmp_path):
     ds = LeRobotDataset.create("test/maze4", fps=100, features=features, root=root, use_videos=False)
     for k in range(5):
         last = np.array([k == 4])
-        ds.add_frame({"observation.state": np.zeros(4, np.float32), "action": np.zeros(2, np.float32),
-                      "next.reward": np.zeros(1, np.float32), "next.done": last, "next.success": last, "task": "t"})
+        ds.add_frame(
+            {
+                "observation.state": np.zeros(4, np.float32),
+                "action": np.zeros(2, np.float32),
+                "next.reward": np.zeros(1, np.float32),
+                "next.done": last,
+                "next.success": last,
+                "task": "t",
+            }
+        )
     ds.save_episode()
     ds.finalize()
-    proc = run_cli("--config_path=configs/maze/drail.yaml", f"--output_dir={tmp_path / 'run'}", f"--dataset.root={root}")
+    proc = run_cli(
+        "--config_path=configs/maze/drail.yaml", f"--output_dir={tmp_path / 'run'}", f"--dataset.root={root}"
+    )
     assert proc.returncode == 2
     assert "dim 4" in proc.stderr and "expects 6" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_compiled_ppo_loss_matches_eager():
+    from factories import random_ppo
+
+    from lerobot_drail.rl.ppo import PPOHyperparameters, ppo_loss
+
+    torch.manual_seed(0)
+    policy, hp = random_ppo(), PPOHyperparameters()
+    args = (
+        torch.randn(128, 6),
+        torch.randn(128, 2),
+        torch.randn(128),
+        torch.randn(128),
+        torch.randn(128),
+        torch.randn(128),
+    )
+    eager, _ = ppo_loss(policy, *args, hp)
+    compiled, _ = torch.compile(ppo_loss, dynamic=False)(policy, *args, hp)
+    assert compiled.item() == pytest.approx(eager.item(), rel=1e-5, abs=1e-6)

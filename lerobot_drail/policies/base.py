@@ -60,7 +60,9 @@ class StatePolicyConfig(PreTrainedConfig):
 
     def validate_features(self) -> None:
         if OBS_STATE not in self.input_features:
-            raise ValueError(f"{self.type} needs a '{OBS_STATE}' input feature, got {sorted(self.input_features)}")
+            raise ValueError(
+                f"{self.type} needs a '{OBS_STATE}' input feature, got {sorted(self.input_features)}"
+            )
         if self.input_features[OBS_STATE].type is not FeatureType.STATE:
             raise ValueError(f"{self.type}: '{OBS_STATE}' must be a STATE feature")
         if ACTION not in self.output_features:

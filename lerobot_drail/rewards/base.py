@@ -89,7 +89,9 @@ class AdversarialRewardModel(PreTrainedRewardModel):
     def __init__(self, config: AdversarialRewardConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config)
         if not config.input_features and dataset_meta is not None:
-            config.set_dims(dataset_meta.features[OBS_STATE]["shape"][0], dataset_meta.features[ACTION]["shape"][0])
+            config.set_dims(
+                dataset_meta.features[OBS_STATE]["shape"][0], dataset_meta.features[ACTION]["shape"][0]
+            )
         config.validate_features()
         self.config = config
         self.obs_normalizer = RunningMeanStd(config.obs_dim, clip=config.obs_clip)

@@ -35,7 +35,7 @@ from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.rewards.base import AdversarialRewardModel
-from lerobot_drail.rl.ppo import ppo_update
+from lerobot_drail.rl.ppo import ppo_loss, ppo_update
 from lerobot_drail.rl.rollout import Rollout, RolloutCollector
 from lerobot_drail.tasks import TaskSpec, get_task
 
@@ -66,7 +66,10 @@ def update_discriminator(
     totals: dict[str, float] = {}
     for agent_idx, expert_idx in zip(agent_order, expert_order, strict=True):
         loss, stats = reward_model.discriminator_loss_normalized(
-            expert_obs_n[expert_idx], expert_actions[expert_idx], agent_obs[agent_idx], agent_actions[agent_idx]
+            expert_obs_n[expert_idx],
+            expert_actions[expert_idx],
+            agent_obs[agent_idx],
+            agent_actions[agent_idx],
         )
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -77,7 +80,9 @@ def update_discriminator(
 
 
 @torch.no_grad()
-def relabel_rewards(reward_model: AdversarialRewardModel, rollout: Rollout, running_return: torch.Tensor) -> None:
+def relabel_rewards(
+    reward_model: AdversarialRewardModel, rollout: Rollout, running_return: torch.Tensor
+) -> None:
     """Fill `rollout.rewards` from the reward model in one batched pass.
 
     With `normalize_reward`, each reward is divided by the running std of the per-env
@@ -100,7 +105,9 @@ def relabel_rewards(reward_model: AdversarialRewardModel, rollout: Rollout, runn
 def configure_models(cfg: TrainConfig, task: TaskSpec) -> tuple[PPOPolicy, AdversarialRewardModel]:
     """Build the policy and reward model for the task's dims; they share one obs normaliser."""
     if cfg.policy.type != "ppo":
-        raise ValueError(f"the adversarial trainer learns a 'ppo' policy, got policy.type={cfg.policy.type!r}")
+        raise ValueError(
+            f"the adversarial trainer learns a 'ppo' policy, got policy.type={cfg.policy.type!r}"
+        )
     if not isinstance(cfg.reward_model, lerobot_drail.rewards.base.AdversarialRewardConfig):
         raise ValueError(f"reward_model.type={cfg.reward_model.type!r} is not an adversarial reward model")
     cfg.policy.input_features = {OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(task.obs_dim,))}
@@ -129,7 +136,11 @@ class MetricsLog:
     def __init__(self, path: Path, resume_env_steps: int | None = None):
         self.path = path
         if resume_env_steps is not None and path.exists():
-            kept = [line for line in path.read_text().splitlines() if json.loads(line)["env_steps"] <= resume_env_steps]
+            kept = [
+                line
+                for line in path.read_text().splitlines()
+                if json.loads(line)["env_steps"] <= resume_env_steps
+            ]
             path.write_text("".join(line + "\n" for line in kept))
         self.file = open(path, "a")  # noqa: SIM115
 
@@ -141,14 +152,21 @@ class MetricsLog:
         self.file.close()
 
 
-def run_evaluation(policy: PPOPolicy, task: TaskSpec, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
+def run_evaluation(
+    policy: PPOPolicy, task: TaskSpec, cfg: TrainConfig, progress: bool = False
+) -> dict[str, Any]:
     from lerobot_drail.evaluation import evaluate_policy
 
     # Evaluation draws its own random numbers so that it does not perturb training.
     with torch.random.fork_rng():
         torch.manual_seed(cfg.eval.seed)
         return evaluate_policy(
-            policy, task, n_episodes=cfg.eval.n_episodes, seed=cfg.eval.seed, n_envs=cfg.eval.n_envs, progress=progress
+            policy,
+            task,
+            n_episodes=cfg.eval.n_episodes,
+            seed=cfg.eval.seed,
+            n_envs=cfg.eval.n_envs,
+            progress=progress,
         )
 
 
@@ -161,7 +179,9 @@ def train(cfg: TrainConfig) -> TrainResult:
     if cfg.resume and resume_from is None:
         raise FileNotFoundError(f"--resume=true but {run_dir} has no checkpoint to resume from")
     if not cfg.resume and run_dir.exists():
-        raise FileExistsError(f"{run_dir} already exists; continue it with --resume=true or choose another --output_dir")
+        raise FileExistsError(
+            f"{run_dir} already exists; continue it with --resume=true or choose another --output_dir"
+        )
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
 
@@ -174,6 +194,7 @@ def train(cfg: TrainConfig) -> TrainResult:
         policy.parameters(), lr=cfg.policy.optimizer_lr, eps=cfg.policy.optimizer_eps, fused=True
     )
     optimizers = {"policy": policy_optimizer, "reward_model": reward_model.make_optimizer()}
+    loss_fn = torch.compile(ppo_loss, dynamic=False) if cfg.compile else ppo_loss
     steps_per_iteration = hp.n_envs * hp.n_steps
     n_iterations = max(1, cfg.total_env_steps // steps_per_iteration)
     running_return = torch.zeros(hp.n_envs)
@@ -186,10 +207,16 @@ def train(cfg: TrainConfig) -> TrainResult:
         tensors, state = ckpt.load_training_state(resume_from, optimizers)
         running_return.copy_(tensors["running_return"])
         collector.load_state_dict(state["collector"])
-        start_iteration, wall_offset, last_eval = state["iteration"], state["wall_time_s"], state.get("last_eval")
+        start_iteration, wall_offset, last_eval = (
+            state["iteration"],
+            state["wall_time_s"],
+            state.get("last_eval"),
+        )
         logger.info("resuming %s from %s (iteration %d)", run_dir, resume_from.name, start_iteration)
     run_dir.mkdir(parents=True, exist_ok=True)
-    metrics = MetricsLog(run_dir / "metrics.jsonl", start_iteration * steps_per_iteration if resume_from else None)
+    metrics = MetricsLog(
+        run_dir / "metrics.jsonl", start_iteration * steps_per_iteration if resume_from else None
+    )
     writer = _tensorboard_writer(run_dir) if cfg.tensorboard else None
 
     command = "lerobot-drail-train " + " ".join(shlex.quote(a) for a in sys.argv[1:])
@@ -198,22 +225,53 @@ def train(cfg: TrainConfig) -> TrainResult:
         "method": cfg.method,
         "policy_type": cfg.policy.type,
         "seed": cfg.seed,
-        "dataset": {"repo_id": cfg.dataset.repo_id, "root": str(cfg.dataset.root), "n_episodes": expert.n_episodes, "n_transitions": len(expert)},
+        "dataset": {
+            "repo_id": cfg.dataset.repo_id,
+            "root": str(cfg.dataset.root),
+            "n_episodes": expert.n_episodes,
+            "n_transitions": len(expert),
+        },
         "command": command,
         "lerobot_drail_version": lerobot_drail.__version__,
     }
 
     def save(iteration: int, wall: float) -> Path:
         env_steps = iteration * steps_per_iteration
-        summary = {**summary_base, "env_steps": env_steps, "iterations": iteration, "wall_time_s": round(wall, 1), "last_eval": last_eval}
-        state = {"iteration": iteration, "wall_time_s": wall, "collector": collector.state_dict(), "last_eval": last_eval}
+        summary = {
+            **summary_base,
+            "env_steps": env_steps,
+            "iterations": iteration,
+            "wall_time_s": round(wall, 1),
+            "last_eval": last_eval,
+        }
+        state = {
+            "iteration": iteration,
+            "wall_time_s": wall,
+            "collector": collector.state_dict(),
+            "last_eval": last_eval,
+        }
         return ckpt.save_checkpoint(
-            run_dir, env_steps, policy, reward_model, cfg, summary, optimizers, {"running_return": running_return}, state
+            run_dir,
+            env_steps,
+            policy,
+            reward_model,
+            cfg,
+            summary,
+            optimizers,
+            {"running_return": running_return},
+            state,
         )
 
     start = time.perf_counter() - wall_offset
-    bar = tqdm(total=n_iterations * steps_per_iteration, initial=start_iteration * steps_per_iteration, unit="step",
-               unit_scale=True, disable=not cfg.progress, dynamic_ncols=True, desc=f"{task.name}/{cfg.method}")
+    bar = tqdm(
+        total=n_iterations * steps_per_iteration,
+        initial=start_iteration * steps_per_iteration,
+        unit="step",
+        unit_scale=True,
+        disable=not cfg.progress,
+        dynamic_ncols=True,
+        desc=f"{task.name}/{cfg.method}",
+    )
     recent: list[dict[str, float]] = []
     checkpoint_path = resume_from
     save_every = max(1, cfg.save_every_env_steps // steps_per_iteration)
@@ -222,15 +280,19 @@ def train(cfg: TrainConfig) -> TrainResult:
         for iteration in range(start_iteration, n_iterations):
             t0 = time.perf_counter()
             if hp.linear_lr_decay:
-                policy_optimizer.param_groups[0]["lr"] = cfg.policy.optimizer_lr * (1.0 - iteration / n_iterations)
+                policy_optimizer.param_groups[0]["lr"] = cfg.policy.optimizer_lr * (
+                    1.0 - iteration / n_iterations
+                )
             rollout = collector.collect()
             t1 = time.perf_counter()
             expert_obs_n = policy.obs_normalizer.normalize(expert.obs)
-            disc_stats = update_discriminator(reward_model, optimizers["reward_model"], expert_obs_n, expert.actions, rollout)
+            disc_stats = update_discriminator(
+                reward_model, optimizers["reward_model"], expert_obs_n, expert.actions, rollout
+            )
             t2 = time.perf_counter()
             relabel_rewards(reward_model, rollout, running_return)
             t3 = time.perf_counter()
-            ppo_stats = ppo_update(policy, policy_optimizer, rollout, hp)
+            ppo_stats = ppo_update(policy, policy_optimizer, rollout, hp, loss_fn)
             t4 = time.perf_counter()
 
             done_iterations = iteration + 1
@@ -274,8 +336,14 @@ def train(cfg: TrainConfig) -> TrainResult:
         bar.close()
         final_eval = run_evaluation(policy, task, cfg, progress=cfg.progress)
         last_eval = _eval_record(final_eval, n_iterations * steps_per_iteration)
-        metrics.write({"env_steps": n_iterations * steps_per_iteration, "iteration": n_iterations, "final": True,
-                       **{f"eval_{k}": v for k, v in last_eval.items() if k != "env_steps"}})
+        metrics.write(
+            {
+                "env_steps": n_iterations * steps_per_iteration,
+                "iteration": n_iterations,
+                "final": True,
+                **{f"eval_{k}": v for k, v in last_eval.items() if k != "env_steps"},
+            }
+        )
         checkpoint_path = save(n_iterations, time.perf_counter() - start)
         (checkpoint_path / "eval_info.json").write_text(json.dumps(final_eval, indent=2))
     finally:
@@ -289,8 +357,12 @@ def train(cfg: TrainConfig) -> TrainResult:
 
 def _eval_record(eval_info: dict[str, Any], env_steps: int) -> dict[str, Any]:
     overall = eval_info["overall"]
-    return {"env_steps": env_steps, "pc_success": overall["pc_success"], "avg_sum_reward": overall["avg_sum_reward"],
-            "n_episodes": overall["n_episodes"]}
+    return {
+        "env_steps": env_steps,
+        "pc_success": overall["pc_success"],
+        "avg_sum_reward": overall["avg_sum_reward"],
+        "n_episodes": overall["n_episodes"],
+    }
 
 
 def _mean(values: list[float]) -> float | None:

@@ -71,15 +71,23 @@ def configure_offline_policy(
     return policy, preprocessor, postprocessor
 
 
-def run_offline_evaluation(policy: PreTrainedPolicy, preprocessor: Any, postprocessor: Any, task: TaskSpec,
-                           cfg: TrainConfig) -> dict[str, Any]:
+def run_offline_evaluation(
+    policy: PreTrainedPolicy, preprocessor: Any, postprocessor: Any, task: TaskSpec, cfg: TrainConfig
+) -> dict[str, Any]:
     from lerobot_drail.evaluation import evaluate_policy
 
     # Evaluation draws its own random numbers so that it does not perturb training.
     with torch.random.fork_rng():
         torch.manual_seed(cfg.eval.seed)
-        return evaluate_policy(policy, task, n_episodes=cfg.eval.n_episodes, seed=cfg.eval.seed,
-                               n_envs=cfg.eval.n_envs, preprocessor=preprocessor, postprocessor=postprocessor)
+        return evaluate_policy(
+            policy,
+            task,
+            n_episodes=cfg.eval.n_episodes,
+            seed=cfg.eval.seed,
+            n_envs=cfg.eval.n_envs,
+            preprocessor=preprocessor,
+            postprocessor=postprocessor,
+        )
 
 
 def train_offline(cfg: TrainConfig) -> TrainResult:
@@ -93,12 +101,19 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
     if cfg.resume and resume_from is None:
         raise FileNotFoundError(f"--resume=true but {run_dir} has no checkpoint to resume from")
     if not cfg.resume and run_dir.exists():
-        raise FileExistsError(f"{run_dir} already exists; continue it with --resume=true or choose another --output_dir")
+        raise FileExistsError(
+            f"{run_dir} already exists; continue it with --resume=true or choose another --output_dir"
+        )
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
 
-    expert = load_expert_transitions(cfg.dataset.root, task=task, repo_id=cfg.dataset.repo_id,
-                                     trim_at_success=False, max_transitions=cfg.dataset.max_transitions)
+    expert = load_expert_transitions(
+        cfg.dataset.root,
+        task=task,
+        repo_id=cfg.dataset.repo_id,
+        trim_at_success=False,
+        max_transitions=cfg.dataset.max_transitions,
+    )
     stats = dataset_stats(expert)
     policy, preprocessor, postprocessor = configure_offline_policy(cfg, task, stats)
     # Normalise the whole dataset once, through the same processor that evaluation uses.
@@ -121,8 +136,11 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
     run_dir.mkdir(parents=True, exist_ok=True)
     metrics_path = run_dir / "metrics.jsonl"
     if resume_from is not None and metrics_path.exists():
-        kept = [line for line in metrics_path.read_text().splitlines()
-                if json.loads(line)["step"] <= start_epoch * steps_per_epoch]
+        kept = [
+            line
+            for line in metrics_path.read_text().splitlines()
+            if json.loads(line)["step"] <= start_epoch * steps_per_epoch
+        ]
         metrics_path.write_text("".join(line + "\n" for line in kept))
     metrics = MetricsLog(metrics_path)
 
@@ -131,8 +149,12 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
         "method": cfg.method,
         "policy_type": cfg.policy.type,
         "seed": cfg.seed,
-        "dataset": {"repo_id": cfg.dataset.repo_id, "root": str(cfg.dataset.root), "n_episodes": expert.n_episodes,
-                    "n_transitions": n},
+        "dataset": {
+            "repo_id": cfg.dataset.repo_id,
+            "root": str(cfg.dataset.root),
+            "n_episodes": expert.n_episodes,
+            "n_transitions": n,
+        },
         "command": "lerobot-drail-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
         "lerobot_drail_version": lerobot_drail.__version__,
         "env_steps": 0,  # offline: no environment interaction
@@ -140,13 +162,28 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
 
     def save(epoch: int, wall: float) -> Path:
         step = epoch * steps_per_epoch
-        summary = {**summary_base, "steps": step, "epochs": epoch, "wall_time_s": round(wall, 1), "last_eval": last_eval}
+        summary = {
+            **summary_base,
+            "steps": step,
+            "epochs": epoch,
+            "wall_time_s": round(wall, 1),
+            "last_eval": last_eval,
+        }
         state = {"epoch": epoch, "step": step, "wall_time_s": wall, "last_eval": last_eval}
-        return ckpt.save_checkpoint(run_dir, step, policy, None, cfg, summary, optimizers, {}, state, dataset_stats=stats)
+        return ckpt.save_checkpoint(
+            run_dir, step, policy, None, cfg, summary, optimizers, {}, state, dataset_stats=stats
+        )
 
     start = time.perf_counter() - wall_offset
-    bar = tqdm(total=total_steps, initial=start_epoch * steps_per_epoch, unit="step", unit_scale=True,
-               disable=not cfg.progress, dynamic_ncols=True, desc=f"{task.name}/{cfg.method}")
+    bar = tqdm(
+        total=total_steps,
+        initial=start_epoch * steps_per_epoch,
+        unit="step",
+        unit_scale=True,
+        disable=not cfg.progress,
+        dynamic_ncols=True,
+        desc=f"{task.name}/{cfg.method}",
+    )
     checkpoint_path = resume_from
     policy.train()
     try:
@@ -179,21 +216,39 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
                 "grad_norm": grad_norm_sum / steps_per_epoch,
                 **{key: value / steps_per_epoch for key, value in info_sums.items()},
             }
-            if cfg.eval_every_epochs and done_epochs % cfg.eval_every_epochs == 0 and done_epochs < cfg.epochs:
-                last_eval = _eval_record(run_offline_evaluation(policy, preprocessor, postprocessor, task, cfg),
-                                         record["step"])
+            if (
+                cfg.eval_every_epochs
+                and done_epochs % cfg.eval_every_epochs == 0
+                and done_epochs < cfg.epochs
+            ):
+                last_eval = _eval_record(
+                    run_offline_evaluation(policy, preprocessor, postprocessor, task, cfg), record["step"]
+                )
                 record.update({f"eval_{k}": v for k, v in last_eval.items() if k != "step"})
             metrics.write(record)
             bar.update(steps_per_epoch)
-            bar.set_postfix(loss=f"{record['loss']:.4f}",
-                            eval=f"{last_eval['pc_success']:.1f}%" if last_eval else "-", refresh=False)
-            if cfg.save_every_epochs and done_epochs % cfg.save_every_epochs == 0 and done_epochs < cfg.epochs:
+            bar.set_postfix(
+                loss=f"{record['loss']:.4f}",
+                eval=f"{last_eval['pc_success']:.1f}%" if last_eval else "-",
+                refresh=False,
+            )
+            if (
+                cfg.save_every_epochs
+                and done_epochs % cfg.save_every_epochs == 0
+                and done_epochs < cfg.epochs
+            ):
                 checkpoint_path = save(done_epochs, time.perf_counter() - start)
 
         final_eval = run_offline_evaluation(policy, preprocessor, postprocessor, task, cfg)
         last_eval = _eval_record(final_eval, total_steps)
-        metrics.write({"epoch": cfg.epochs, "step": total_steps, "final": True,
-                       **{f"eval_{k}": v for k, v in last_eval.items() if k != "step"}})
+        metrics.write(
+            {
+                "epoch": cfg.epochs,
+                "step": total_steps,
+                "final": True,
+                **{f"eval_{k}": v for k, v in last_eval.items() if k != "step"},
+            }
+        )
         checkpoint_path = save(cfg.epochs, time.perf_counter() - start)
         (checkpoint_path / "eval_info.json").write_text(json.dumps(final_eval, indent=2))
     finally:
@@ -204,5 +259,9 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
 
 def _eval_record(eval_info: dict[str, Any], step: int) -> dict[str, Any]:
     overall = eval_info["overall"]
-    return {"step": step, "pc_success": overall["pc_success"], "avg_sum_reward": overall["avg_sum_reward"],
-            "n_episodes": overall["n_episodes"]}
+    return {
+        "step": step,
+        "pc_success": overall["pc_success"],
+        "avg_sum_reward": overall["avg_sum_reward"],
+        "n_episodes": overall["n_episodes"],
+    }

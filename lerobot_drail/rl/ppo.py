@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -83,7 +84,9 @@ def ppo_loss(
     log_probs = policy.log_prob(mean, actions)
     log_ratio = log_probs - old_log_probs
     ratio = log_ratio.exp()
-    policy_loss = torch.max(-advantages * ratio, -advantages * ratio.clamp(1 - hp.clip_range, 1 + hp.clip_range)).mean()
+    policy_loss = torch.max(
+        -advantages * ratio, -advantages * ratio.clamp(1 - hp.clip_range, 1 + hp.clip_range)
+    ).mean()
     if hp.clip_value_loss:
         clipped = old_values + (values - old_values).clamp(-hp.clip_range, hp.clip_range)
         value_loss = 0.5 * torch.max((values - returns).square(), (clipped - returns).square()).mean()
@@ -95,11 +98,23 @@ def ppo_loss(
 
 
 def ppo_update(
-    policy: PPOPolicy, optimizer: torch.optim.Optimizer, rollout: Rollout, hp: PPOHyperparameters
+    policy: PPOPolicy,
+    optimizer: torch.optim.Optimizer,
+    rollout: Rollout,
+    hp: PPOHyperparameters,
+    loss_fn: Callable[..., tuple[torch.Tensor, dict[str, torch.Tensor]]] = ppo_loss,
 ) -> dict[str, float]:
-    """GAE on the rollout's (relabelled) rewards, then n_epochs x n_minibatches PPO steps."""
+    """GAE on the rollout's (relabelled) rewards, then n_epochs x n_minibatches PPO steps.
+
+    `loss_fn` is `ppo_loss` or a compiled version of it (`torch.compile(ppo_loss)`)."""
     advantages, returns = compute_gae(
-        rollout.rewards, rollout.values, rollout.done, rollout.bootstrap, rollout.last_value, hp.gamma, hp.gae_lambda
+        rollout.rewards,
+        rollout.values,
+        rollout.done,
+        rollout.bootstrap,
+        rollout.last_value,
+        hp.gamma,
+        hp.gae_lambda,
     )
     obs, actions = rollout.flat("obs"), rollout.flat("actions")
     old_log_probs, old_values = rollout.flat("log_probs"), rollout.flat("values")
@@ -110,15 +125,24 @@ def ppo_update(
     minibatch = batch // hp.n_minibatches
     params = [p for p in policy.parameters() if p.requires_grad]
     # One gather per epoch instead of six per minibatch (per-op overhead dominates here).
-    columns = [obs, actions, old_log_probs[:, None], old_values[:, None], advantages[:, None], returns[:, None]]
+    columns = [
+        obs,
+        actions,
+        old_log_probs[:, None],
+        old_values[:, None],
+        advantages[:, None],
+        returns[:, None],
+    ]
     widths = [c.shape[1] for c in columns]
     table = torch.cat(columns, dim=1)
     totals: dict[str, torch.Tensor] = {}
     for _ in range(hp.n_epochs):
         shuffled = table[torch.randperm(batch)]
         for start in range(0, batch, minibatch):
-            mb_obs, mb_actions, mb_lp, mb_v, mb_adv, mb_ret = shuffled[start : start + minibatch].split(widths, dim=1)
-            loss, stats = ppo_loss(
+            mb_obs, mb_actions, mb_lp, mb_v, mb_adv, mb_ret = shuffled[start : start + minibatch].split(
+                widths, dim=1
+            )
+            loss, stats = loss_fn(
                 policy, mb_obs, mb_actions, mb_lp[:, 0], mb_v[:, 0], mb_adv[:, 0], mb_ret[:, 0], hp
             )
             optimizer.zero_grad(set_to_none=True)
@@ -134,7 +158,11 @@ def ppo_update(
 
 @torch.no_grad()
 def update_diagnostics(
-    policy: PPOPolicy, obs: torch.Tensor, actions: torch.Tensor, old_log_probs: torch.Tensor, clip_range: float
+    policy: PPOPolicy,
+    obs: torch.Tensor,
+    actions: torch.Tensor,
+    old_log_probs: torch.Tensor,
+    clip_range: float,
 ) -> dict[str, float]:
     """KL to the rollout policy and the fraction of clipped ratios, over the whole batch."""
     mean, _ = policy.forward_normalized(obs)

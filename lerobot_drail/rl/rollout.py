@@ -87,7 +87,11 @@ class EpisodeStats:
         self.successes |= success
         for i in np.flatnonzero(finished):
             self.completed.append(
-                {"return": float(self.returns[i]), "length": int(self.lengths[i]), "success": bool(self.successes[i])}
+                {
+                    "return": float(self.returns[i]),
+                    "length": int(self.lengths[i]),
+                    "success": bool(self.successes[i]),
+                }
             )
             self.returns[i], self.lengths[i], self.successes[i] = 0.0, 0, False
 
@@ -96,7 +100,11 @@ class EpisodeStats:
         return done
 
     def state_dict(self) -> dict[str, Any]:
-        return {"returns": self.returns.tolist(), "lengths": self.lengths.tolist(), "successes": self.successes.tolist()}
+        return {
+            "returns": self.returns.tolist(),
+            "lengths": self.lengths.tolist(),
+            "successes": self.successes.tolist(),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.returns = np.asarray(state["returns"], dtype=np.float64)

@@ -57,7 +57,13 @@ class TaskEnv(gym.Env):
         obs, reward, success, terminated = self._step_sim(action)
         self.elapsed_steps += 1
         truncated = (not terminated) and self.elapsed_steps >= self.horizon
-        return obs.astype(np.float32), float(reward), bool(terminated), bool(truncated), {"is_success": bool(success)}
+        return (
+            obs.astype(np.float32),
+            float(reward),
+            bool(terminated),
+            bool(truncated),
+            {"is_success": bool(success)},
+        )
 
     def get_state(self) -> dict[str, Any]:
         """Everything needed to continue this env exactly (JSON-serialisable)."""

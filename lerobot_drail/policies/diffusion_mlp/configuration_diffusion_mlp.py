@@ -31,7 +31,9 @@ class DiffusionMLPConfig(StatePolicyConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.num_diffusion_steps < 1:
-            raise ValueError(f"diffusion_mlp: num_diffusion_steps must be >= 1, got {self.num_diffusion_steps}")
+            raise ValueError(
+                f"diffusion_mlp: num_diffusion_steps must be >= 1, got {self.num_diffusion_steps}"
+            )
         if self.sampling_steps is not None and not 1 <= self.sampling_steps <= self.num_diffusion_steps:
             raise ValueError(
                 f"diffusion_mlp: sampling_steps must be in [1, {self.num_diffusion_steps}] or null, "

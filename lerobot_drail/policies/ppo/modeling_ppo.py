@@ -20,7 +20,9 @@ class TwinMLP(nn.Module):
     one batched matmul per layer. Mathematically two independent networks; fusing them halves
     the number of operations in the PPO update, where per-op overhead dominates."""
 
-    def __init__(self, in_dim: int, hidden_dims: list[int], activation: str = "tanh", gain: float = math.sqrt(2)):
+    def __init__(
+        self, in_dim: int, hidden_dims: list[int], activation: str = "tanh", gain: float = math.sqrt(2)
+    ):
         super().__init__()
         dims = [in_dim, *hidden_dims]
         self.weights = nn.ParameterList()

@@ -21,7 +21,9 @@ class DrailRewardModel(AdversarialRewardModel):
     def __init__(self, config: DrailConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config, dataset_stats=dataset_stats, dataset_meta=dataset_meta, **kwargs)
         self.schedule = DiffusionSchedule(config.num_diffusion_steps)
-        self.denoiser = TimeEmbeddedMLP(config.input_dim, config.label_dim, config.hidden_dims, config.num_diffusion_steps)
+        self.denoiser = TimeEmbeddedMLP(
+            config.input_dim, config.label_dim, config.hidden_dims, config.num_diffusion_steps
+        )
 
     def diffusion_losses(self, x0: Tensor, labels: Tensor, n_evaluations: int) -> Tensor:
         """Per-sample denoising loss under the given label vectors, (B,). The batch is split into

@@ -45,7 +45,9 @@ class GAILRewardModel(AdversarialRewardModel):
     def discriminator_loss_normalized(
         self, expert_obs: Tensor, expert_actions: Tensor, agent_obs: Tensor, agent_actions: Tensor
     ) -> tuple[Tensor, dict[str, float]]:
-        loss, stats = super().discriminator_loss_normalized(expert_obs, expert_actions, agent_obs, agent_actions)
+        loss, stats = super().discriminator_loss_normalized(
+            expert_obs, expert_actions, agent_obs, agent_actions
+        )
         if self.config.gradient_penalty > 0:
             penalty = self.gradient_penalty_loss(
                 self.model_input(expert_obs, expert_actions), self.model_input(agent_obs, agent_actions)
