@@ -24,7 +24,7 @@ resume=false
 [ -e "$RUN/checkpoints/last" ] && resume=true
 $BIN/lerobot-drail-train --config_path=configs/maze/drail.yaml --dataset.root="$DATASET" \
   --dataset.repo_id=lerobot_drail/maze_expert --total_env_steps="$STEPS" \
-  --eval.every_env_steps=400000 --save_every_env_steps=400000 --output_dir="$RUN" --resume=$resume
+  --eval.every_env_steps=400000 --save_every_env_steps=400000 --compile=true --output_dir="$RUN" --resume=$resume
 
 echo "== 3/4 evaluating 100 episodes"
 $BIN/lerobot-drail-eval --policy.path="$RUN/checkpoints/last" --n_episodes=100 --output_dir="$RUN/eval"
