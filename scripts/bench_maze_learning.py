@@ -65,7 +65,7 @@ def eval_curve(metrics_path: Path) -> list[tuple[int, float, float]]:
     return points
 
 
-def report(runs: Path, seeds: list[int], out: Path, title: str, command: str) -> None:
+def report(runs: Path, seeds: list[int], out: Path, title: str, command: str, note: str = "") -> None:
     curves = {
         s: eval_curve(run_dir(runs, s) / "metrics.jsonl")
         for s in seeds
@@ -111,6 +111,8 @@ def report(runs: Path, seeds: list[int], out: Path, title: str, command: str) ->
         lines.append(
             f"| {r['env_steps']:,} | {r['mean']:.1f} +- {r['std']:.1f} | {r['n_seeds']} | {per_seed} | {r['wall_time_s']:.0f} |"
         )
+    if note:
+        lines += ["", note]
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     import matplotlib
 
@@ -153,6 +155,7 @@ def main() -> None:
     ap.add_argument("--runs", default="outputs/bench/maze_drail")
     ap.add_argument("--out", default="results/maze_drail_learning")
     ap.add_argument("--title", default="DRAIL on Maze: success rate vs env steps")
+    ap.add_argument("--note", default="", help="a sentence added under the table (e.g. how the runs shared the cores)")
     ap.add_argument("--report_only", action="store_true")
     ap.add_argument("extra", nargs="*", help="extra lerobot-drail-train overrides, e.g. --dataset.root=...")
     args = ap.parse_args()
@@ -176,7 +179,7 @@ def main() -> None:
                 print(f"seed {proc.seed} finished with exit code {proc.returncode}", flush=True)  # type: ignore[attr-defined]
         if failed:
             print(f"seeds {failed} failed; see {runs}/seed<k>.log", file=sys.stderr)
-    report(runs, args.seeds, out, args.title, command)
+    report(runs, args.seeds, out, args.title, command, args.note)
 
 
 if __name__ == "__main__":
