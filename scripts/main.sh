@@ -31,3 +31,16 @@ $BIN/lerobot-drail-eval --policy.path="$RUN/checkpoints/last" --n_episodes=100 -
 
 echo "== 4/4 publishing to the local hub"
 $BIN/lerobot-drail-push --checkpoint="$RUN/checkpoints/last" --repo_id="$REPO_ID"
+
+echo "== done"
+.venv/bin/python - "$DATASET" "$RUN" "$REPO_ID" <<'PY'
+import json, sys
+from lerobot_drail.hub import local_repo_dir
+dataset, run, repo_id = sys.argv[1:]
+overall = json.load(open(f"{run}/eval/eval_info.json"))["overall"]
+print(f"success rate: {overall['pc_success']:.1f}% over {overall['n_episodes']} episodes")
+print(f"dataset:      {dataset}")
+print(f"run:          {run} (metrics.jsonl, checkpoints/last)")
+print(f"evaluation:   {run}/eval/eval_info.json")
+print(f"published:    {local_repo_dir(repo_id)}")
+PY
