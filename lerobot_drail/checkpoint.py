@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -140,3 +142,44 @@ def load_training_state(
     tensors = load_file(str(training_state / "loop_tensors.safetensors"))
     state = json.loads((training_state / "loop_state.json").read_text())
     return tensors, state
+
+
+class MetricsLog:
+    """A run's append-only `metrics.jsonl`. When a run resumes at `resume_at` (a value of the
+    record field `key`), lines written after that checkpoint and the final evaluation (which
+    the resumed run repeats) are dropped first."""
+
+    def __init__(self, path: Path, resume_at: int | None = None, key: str = "env_steps"):
+        self.path = path
+        if resume_at is not None and path.exists():
+            records = [(line, json.loads(line)) for line in path.read_text().splitlines()]
+            kept = [line for line, r in records if r[key] <= resume_at and not r.get("final")]
+            path.write_text("".join(line + "\n" for line in kept))
+        self.file = open(path, "a")  # noqa: SIM115
+
+    def write(self, record: dict[str, Any]) -> None:
+        self.file.write(json.dumps(record) + "\n")
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def summary_base(cfg: Any, task_name: str, n_episodes: int, n_transitions: int) -> dict[str, Any]:
+    """The fields of `training_summary.json` that do not change during a run."""
+    import lerobot_drail
+
+    return {
+        "task": task_name,
+        "method": cfg.method,
+        "policy_type": cfg.policy.type,
+        "seed": cfg.seed,
+        "dataset": {
+            "repo_id": cfg.dataset.repo_id,
+            "root": str(cfg.dataset.root),
+            "n_episodes": n_episodes,
+            "n_transitions": n_transitions,
+        },
+        "command": "lerobot-drail-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        "lerobot_drail_version": lerobot_drail.__version__,
+    }

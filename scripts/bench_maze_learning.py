@@ -155,7 +155,9 @@ def main() -> None:
     ap.add_argument("--runs", default="outputs/bench/maze_drail")
     ap.add_argument("--out", default="results/maze_drail_learning")
     ap.add_argument("--title", default="DRAIL on Maze: success rate vs env steps")
-    ap.add_argument("--note", default="", help="a sentence added under the table (e.g. how the runs shared the cores)")
+    ap.add_argument(
+        "--note", default="", help="a sentence added under the table (e.g. how the runs shared the cores)"
+    )
     ap.add_argument("--report_only", action="store_true")
     ap.add_argument("extra", nargs="*", help="extra lerobot-drail-train overrides, e.g. --dataset.root=...")
     args = ap.parse_args()

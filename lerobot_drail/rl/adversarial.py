@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import json
 import logging
-import shlex
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -130,28 +128,6 @@ def load_expert(cfg: TrainConfig, task: TaskSpec) -> ExpertTransitions:
     )
 
 
-class MetricsLog:
-    """Append-only JSONL metrics file; on resume, lines past the checkpoint are dropped."""
-
-    def __init__(self, path: Path, resume_env_steps: int | None = None):
-        self.path = path
-        if resume_env_steps is not None and path.exists():
-            kept = [
-                line
-                for line in path.read_text().splitlines()
-                if json.loads(line)["env_steps"] <= resume_env_steps
-            ]
-            path.write_text("".join(line + "\n" for line in kept))
-        self.file = open(path, "a")  # noqa: SIM115
-
-    def write(self, record: dict[str, Any]) -> None:
-        self.file.write(json.dumps(record) + "\n")
-        self.file.flush()
-
-    def close(self) -> None:
-        self.file.close()
-
-
 def run_evaluation(
     policy: PPOPolicy, task: TaskSpec, cfg: TrainConfig, progress: bool = False
 ) -> dict[str, Any]:
@@ -214,26 +190,12 @@ def train(cfg: TrainConfig) -> TrainResult:
         )
         logger.info("resuming %s from %s (iteration %d)", run_dir, resume_from.name, start_iteration)
     run_dir.mkdir(parents=True, exist_ok=True)
-    metrics = MetricsLog(
+    metrics = ckpt.MetricsLog(
         run_dir / "metrics.jsonl", start_iteration * steps_per_iteration if resume_from else None
     )
     writer = _tensorboard_writer(run_dir) if cfg.tensorboard else None
 
-    command = "lerobot-drail-train " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    summary_base = {
-        "task": task.name,
-        "method": cfg.method,
-        "policy_type": cfg.policy.type,
-        "seed": cfg.seed,
-        "dataset": {
-            "repo_id": cfg.dataset.repo_id,
-            "root": str(cfg.dataset.root),
-            "n_episodes": expert.n_episodes,
-            "n_transitions": len(expert),
-        },
-        "command": command,
-        "lerobot_drail_version": lerobot_drail.__version__,
-    }
+    summary_base = ckpt.summary_base(cfg, task.name, expert.n_episodes, len(expert))
 
     def save(iteration: int, wall: float) -> Path:
         env_steps = iteration * steps_per_iteration

@@ -17,8 +17,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import shlex
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -30,11 +28,10 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from tqdm import tqdm
 
-import lerobot_drail
 from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
-from lerobot_drail.rl.adversarial import MetricsLog, TrainResult
+from lerobot_drail.rl.adversarial import TrainResult
 from lerobot_drail.tasks import TaskSpec, get_task
 
 logger = logging.getLogger(__name__)
@@ -134,36 +131,19 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
         start_epoch, wall_offset, last_eval = state["epoch"], state["wall_time_s"], state.get("last_eval")
         logger.info("resuming %s from %s (epoch %d)", run_dir, resume_from.name, start_epoch)
     run_dir.mkdir(parents=True, exist_ok=True)
-    metrics_path = run_dir / "metrics.jsonl"
-    if resume_from is not None and metrics_path.exists():
-        kept = [
-            line
-            for line in metrics_path.read_text().splitlines()
-            if json.loads(line)["step"] <= start_epoch * steps_per_epoch
-        ]
-        metrics_path.write_text("".join(line + "\n" for line in kept))
-    metrics = MetricsLog(metrics_path)
+    metrics = ckpt.MetricsLog(
+        run_dir / "metrics.jsonl",
+        start_epoch * steps_per_epoch if resume_from is not None else None,
+        key="step",
+    )
 
-    summary_base = {
-        "task": task.name,
-        "method": cfg.method,
-        "policy_type": cfg.policy.type,
-        "seed": cfg.seed,
-        "dataset": {
-            "repo_id": cfg.dataset.repo_id,
-            "root": str(cfg.dataset.root),
-            "n_episodes": expert.n_episodes,
-            "n_transitions": n,
-        },
-        "command": "lerobot-drail-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-        "lerobot_drail_version": lerobot_drail.__version__,
-        "env_steps": 0,  # offline: no environment interaction
-    }
+    summary_base = ckpt.summary_base(cfg, task.name, expert.n_episodes, n)
 
     def save(epoch: int, wall: float) -> Path:
         step = epoch * steps_per_epoch
         summary = {
             **summary_base,
+            "env_steps": 0,  # offline: no environment interaction while training
             "steps": step,
             "epochs": epoch,
             "wall_time_s": round(wall, 1),
