@@ -56,3 +56,24 @@ def make_run_checkpoint(
     (step / "training_state" / "rng_state.safetensors").write_bytes(b"x")
     os.symlink(step.name, root / "checkpoints" / "last")
     return policy
+
+
+def expert_and_random_maze_data(maze_task, maze_dataset):
+    """Maze expert (obs, actions) and 2000 uniform-random-policy (obs, actions), raw tensors."""
+    import numpy as np
+
+    from lerobot_drail.data.load import load_expert_transitions
+
+    expert = load_expert_transitions(maze_dataset, task=maze_task)
+    env = maze_task.make_env()
+    rng = np.random.default_rng(0)
+    obs_list, act_list = [], []
+    obs, _ = env.reset(seed=0)
+    while len(obs_list) < 2000:
+        action = rng.uniform(-1, 1, size=2).astype(np.float32)
+        obs_list.append(obs)
+        act_list.append(action)
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            obs, _ = env.reset()
+    return expert.obs, expert.actions, torch.tensor(np.array(obs_list)), torch.tensor(np.array(act_list))

@@ -6,7 +6,7 @@ import math
 import shutil
 
 import draccus
-import numpy as np
+import factories
 import pytest
 import torch
 import torch.nn.functional as F
@@ -173,22 +173,7 @@ def test_diffail_logits_use_antithetic_unlabelled_losses():
 
 @pytest.fixture(scope="module")
 def expert_and_random(maze_task, maze_dataset):
-    """Maze expert transitions and 2000 uniform-random-policy transitions."""
-    from lerobot_drail.data.load import load_expert_transitions
-
-    expert = load_expert_transitions(maze_dataset, task=maze_task)
-    env = maze_task.make_env()
-    rng = np.random.default_rng(0)
-    obs_list, act_list = [], []
-    obs, _ = env.reset(seed=0)
-    while len(obs_list) < 2000:
-        action = rng.uniform(-1, 1, size=2).astype(np.float32)
-        obs_list.append(obs)
-        act_list.append(action)
-        obs, _, term, trunc, _ = env.step(action)
-        if term or trunc:
-            obs, _ = env.reset()
-    return expert.obs, expert.actions, torch.tensor(np.array(obs_list)), torch.tensor(np.array(act_list))
+    return factories.expert_and_random_maze_data(maze_task, maze_dataset)
 
 
 @pytest.mark.parametrize(

@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -124,36 +123,24 @@ def test_save_load_round_trip(tmp_path):
 def test_discriminator_separates_expert_from_random_policy(maze_task, maze_dataset):
     """700 steps on Maze expert vs random-policy data: D(expert) > D(random). (The classifier
     first learns to denoise at all; the labels start to separate after about 400 steps.)"""
-    from lerobot_drail.data.load import load_expert_transitions
+    from factories import expert_and_random_maze_data
 
     torch.manual_seed(0)
-    expert = load_expert_transitions(maze_dataset, task=maze_task)
-    env = maze_task.make_env()
-    rng = np.random.default_rng(0)
-    random_obs, random_act = [], []
-    obs, _ = env.reset(seed=0)
-    while len(random_obs) < 2000:
-        action = rng.uniform(-1, 1, size=2).astype(np.float32)
-        random_obs.append(obs)
-        random_act.append(action)
-        obs, _, term, trunc, _ = env.step(action)
-        if term or trunc:
-            obs, _ = env.reset()
-    agent_obs, agent_act = torch.tensor(np.array(random_obs)), torch.tensor(np.array(random_act))
+    expert_obs, expert_actions, agent_obs, agent_act = expert_and_random_maze_data(maze_task, maze_dataset)
 
     model = make_drail()
-    model.obs_normalizer.update(torch.cat([expert.obs, agent_obs]))
-    e_obs, a_obs = model.normalize_obs(expert.obs), model.normalize_obs(agent_obs)
+    model.obs_normalizer.update(torch.cat([expert_obs, agent_obs]))
+    e_obs, a_obs = model.normalize_obs(expert_obs), model.normalize_obs(agent_obs)
     optimizer = model.make_optimizer()
     for _ in range(700):
         ie, ia = torch.randint(len(e_obs), (128,)), torch.randint(len(a_obs), (128,))
         loss, stats = model.discriminator_loss_normalized(
-            e_obs[ie], expert.actions[ie], a_obs[ia], agent_act[ia]
+            e_obs[ie], expert_actions[ie], a_obs[ia], agent_act[ia]
         )
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
     with torch.no_grad():
-        d_expert = torch.sigmoid(model.logits_normalized(e_obs[:1000], expert.actions[:1000])).mean().item()
+        d_expert = torch.sigmoid(model.logits_normalized(e_obs[:1000], expert_actions[:1000])).mean().item()
         d_agent = torch.sigmoid(model.logits_normalized(a_obs[:1000], agent_act[:1000])).mean().item()
     assert d_expert > 0.6 and d_agent < 0.45, (d_expert, d_agent)

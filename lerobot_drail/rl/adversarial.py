@@ -23,6 +23,7 @@ from typing import Any
 
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.rewards.factory import make_reward_model
 from lerobot.utils.constants import ACTION, OBS_STATE
 from tqdm import tqdm
@@ -129,21 +130,27 @@ def load_expert(cfg: TrainConfig, task: TaskSpec) -> ExpertTransitions:
 
 
 def run_evaluation(
-    policy: PPOPolicy, task: TaskSpec, cfg: TrainConfig, progress: bool = False
+    policy: PreTrainedPolicy,
+    task: TaskSpec,
+    cfg: TrainConfig,
+    preprocessor: Any = None,
+    postprocessor: Any = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
+    """Evaluate with the run's `eval` settings (evaluate_policy seeds its own RNG scope, so
+    evaluating does not perturb training)."""
     from lerobot_drail.evaluation import evaluate_policy
 
-    # Evaluation draws its own random numbers so that it does not perturb training.
-    with torch.random.fork_rng():
-        torch.manual_seed(cfg.eval.seed)
-        return evaluate_policy(
-            policy,
-            task,
-            n_episodes=cfg.eval.n_episodes,
-            seed=cfg.eval.seed,
-            n_envs=cfg.eval.n_envs,
-            progress=progress,
-        )
+    return evaluate_policy(
+        policy,
+        task,
+        n_episodes=cfg.eval.n_episodes,
+        seed=cfg.eval.seed,
+        n_envs=cfg.eval.n_envs,
+        preprocessor=preprocessor,
+        postprocessor=postprocessor,
+        progress=progress,
+    )
 
 
 def train(cfg: TrainConfig) -> TrainResult:

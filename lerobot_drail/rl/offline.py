@@ -31,7 +31,7 @@ from tqdm import tqdm
 from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
-from lerobot_drail.rl.adversarial import TrainResult
+from lerobot_drail.rl.adversarial import TrainResult, run_evaluation
 from lerobot_drail.tasks import TaskSpec, get_task
 
 logger = logging.getLogger(__name__)
@@ -66,25 +66,6 @@ def configure_offline_policy(
     policy = get_policy_class(cfg.policy.type)(cfg.policy, dataset_stats=stats)
     preprocessor, postprocessor = make_pre_post_processors(cfg.policy, dataset_stats=stats)
     return policy, preprocessor, postprocessor
-
-
-def run_offline_evaluation(
-    policy: PreTrainedPolicy, preprocessor: Any, postprocessor: Any, task: TaskSpec, cfg: TrainConfig
-) -> dict[str, Any]:
-    from lerobot_drail.evaluation import evaluate_policy
-
-    # Evaluation draws its own random numbers so that it does not perturb training.
-    with torch.random.fork_rng():
-        torch.manual_seed(cfg.eval.seed)
-        return evaluate_policy(
-            policy,
-            task,
-            n_episodes=cfg.eval.n_episodes,
-            seed=cfg.eval.seed,
-            n_envs=cfg.eval.n_envs,
-            preprocessor=preprocessor,
-            postprocessor=postprocessor,
-        )
 
 
 def train_offline(cfg: TrainConfig) -> TrainResult:
@@ -202,7 +183,7 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
                 and done_epochs < cfg.epochs
             ):
                 last_eval = _eval_record(
-                    run_offline_evaluation(policy, preprocessor, postprocessor, task, cfg), record["step"]
+                    run_evaluation(policy, task, cfg, preprocessor, postprocessor), record["step"]
                 )
                 record.update({f"eval_{k}": v for k, v in last_eval.items() if k != "step"})
             metrics.write(record)
@@ -219,7 +200,7 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
             ):
                 checkpoint_path = save(done_epochs, time.perf_counter() - start)
 
-        final_eval = run_offline_evaluation(policy, preprocessor, postprocessor, task, cfg)
+        final_eval = run_evaluation(policy, task, cfg, preprocessor, postprocessor)
         last_eval = _eval_record(final_eval, total_steps)
         metrics.write(
             {
