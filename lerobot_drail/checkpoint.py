@@ -132,6 +132,21 @@ def last_checkpoint(run_dir: Path) -> Path | None:
     return last.resolve() if last.exists() else None
 
 
+def run_to_resume(run_dir: Path, resume: bool) -> Path | None:
+    """The checkpoint a run continues from (None for a new run); refuses to overwrite a run
+    folder unless resuming, and to resume a run that has no checkpoint."""
+    if not resume:
+        if run_dir.exists():
+            raise FileExistsError(
+                f"{run_dir} already exists; continue it with --resume=true or choose another --output_dir"
+            )
+        return None
+    checkpoint = last_checkpoint(run_dir)
+    if checkpoint is None:
+        raise FileNotFoundError(f"--resume=true but {run_dir} has no checkpoint to resume from")
+    return checkpoint
+
+
 def load_training_state(
     checkpoint: Path, optimizers: dict[str, torch.optim.Optimizer]
 ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:

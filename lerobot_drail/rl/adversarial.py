@@ -158,13 +158,7 @@ def train(cfg: TrainConfig) -> TrainResult:
     cfg.resolve_paths()
     task = get_task(cfg.task)
     run_dir = Path(cfg.output_dir)
-    resume_from = ckpt.last_checkpoint(run_dir) if cfg.resume else None
-    if cfg.resume and resume_from is None:
-        raise FileNotFoundError(f"--resume=true but {run_dir} has no checkpoint to resume from")
-    if not cfg.resume and run_dir.exists():
-        raise FileExistsError(
-            f"{run_dir} already exists; continue it with --resume=true or choose another --output_dir"
-        )
+    resume_from = ckpt.run_to_resume(run_dir, cfg.resume)
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
 
