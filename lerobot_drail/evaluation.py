@@ -412,3 +412,9 @@ def _eval_info(
             "success_metric": task.success_metric,
         },
     }
+
+
+def overall_summary(eval_info: dict[str, Any]) -> dict[str, Any]:
+    """The headline numbers of an eval_info dict (what the trainers log)."""
+    overall = eval_info["overall"]
+    return {k: overall[k] for k in ("pc_success", "avg_sum_reward", "n_episodes")}

@@ -65,7 +65,35 @@ def eval_curve(metrics_path: Path) -> list[tuple[int, float, float]]:
     return points
 
 
-def report(runs: Path, seeds: list[int], out: Path, title: str, command: str, note: str = "") -> None:
+def untrained_baseline(config: str, seeds: list[int]) -> list[float]:
+    """Success rate of the untrained policy of each seed, with the same evaluation protocol."""
+    import draccus
+    import torch
+
+    import lerobot_drail  # noqa: F401
+    from lerobot_drail.configs import TrainConfig
+    from lerobot_drail.rl.adversarial import configure_models, run_evaluation
+    from lerobot_drail.tasks import get_task
+
+    torch.set_num_threads(1)
+    values = []
+    for seed in seeds:
+        cfg = draccus.parse(TrainConfig, config_path=config, args=[f"--seed={seed}"])
+        torch.manual_seed(seed)
+        policy, _ = configure_models(cfg, get_task(cfg.task))
+        values.append(run_evaluation(policy, get_task(cfg.task), cfg)["overall"]["pc_success"])
+    return values
+
+
+def report(
+    runs: Path,
+    seeds: list[int],
+    out: Path,
+    title: str,
+    command: str,
+    note: str = "",
+    config: str | None = None,
+) -> None:
     curves = {
         s: eval_curve(run_dir(runs, s) / "metrics.jsonl")
         for s in seeds
@@ -73,6 +101,19 @@ def report(runs: Path, seeds: list[int], out: Path, title: str, command: str, no
     }
     steps = sorted({p[0] for c in curves.values() for p in c})
     rows = []
+    if config is not None:
+        base = untrained_baseline(config, list(curves))
+        rows.append(
+            {
+                "env_steps": 0,
+                "mean": statistics.fmean(base),
+                "n_seeds": len(base),
+                "per_seed": base,
+                "std": statistics.pstdev(base) if len(base) > 1 else 0.0,
+                "wall_time_s": 0.0,
+                "note": "untrained policy (same-run baseline)",
+            }
+        )
     for step in steps:
         values = [p[1] for c in curves.values() for p in c if p[0] == step]
         walls = [p[2] for c in curves.values() for p in c if p[0] == step]
@@ -108,8 +149,9 @@ def report(runs: Path, seeds: list[int], out: Path, title: str, command: str, no
     ]
     for r in rows:
         per_seed = ", ".join(f"{v:.0f}" for v in r["per_seed"])
+        label = f"{r['env_steps']:,}" + (" (untrained)" if r.get("note") else "")
         lines.append(
-            f"| {r['env_steps']:,} | {r['mean']:.1f} +- {r['std']:.1f} | {r['n_seeds']} | {per_seed} | {r['wall_time_s']:.0f} |"
+            f"| {label} | {r['mean']:.1f} +- {r['std']:.1f} | {r['n_seeds']} | {per_seed} | {r['wall_time_s']:.0f} |"
         )
     if note:
         lines += ["", note]
@@ -181,7 +223,7 @@ def main() -> None:
                 print(f"seed {proc.seed} finished with exit code {proc.returncode}", flush=True)  # type: ignore[attr-defined]
         if failed:
             print(f"seeds {failed} failed; see {runs}/seed<k>.log", file=sys.stderr)
-    report(runs, args.seeds, out, args.title, command, args.note)
+    report(runs, args.seeds, out, args.title, command, args.note, config=args.config)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Load an expert LeRobotDataset v3 folder into tensors, in one pass.
 
-The parquet files are read directly with pyarrow (about 0.05 s for 10k frames), which needs
-neither LeRobot's reader (about 3 s to import) nor the network. The layout read is the one
+The parquet files are read directly with pyarrow, which needs neither LeRobot's reader (slow
+to import) nor the network. The layout read is the one
 `LeRobotDataset` writes (`meta/info.json`, `data/chunk-*/file-*.parquet`).
 """
 

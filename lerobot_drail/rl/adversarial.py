@@ -319,13 +319,9 @@ def train(cfg: TrainConfig) -> TrainResult:
 
 
 def _eval_record(eval_info: dict[str, Any], env_steps: int) -> dict[str, Any]:
-    overall = eval_info["overall"]
-    return {
-        "env_steps": env_steps,
-        "pc_success": overall["pc_success"],
-        "avg_sum_reward": overall["avg_sum_reward"],
-        "n_episodes": overall["n_episodes"],
-    }
+    from lerobot_drail.evaluation import overall_summary
+
+    return {"env_steps": env_steps, **overall_summary(eval_info)}
 
 
 def _mean(values: list[float]) -> float | None:

@@ -213,10 +213,6 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
 
 
 def _eval_record(eval_info: dict[str, Any], step: int) -> dict[str, Any]:
-    overall = eval_info["overall"]
-    return {
-        "step": step,
-        "pc_success": overall["pc_success"],
-        "avg_sum_reward": overall["avg_sum_reward"],
-        "n_episodes": overall["n_episodes"],
-    }
+    from lerobot_drail.evaluation import overall_summary
+
+    return {"step": step, **overall_summary(eval_info)}
