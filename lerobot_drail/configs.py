@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as dt
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.rewards import RewardModelConfig
@@ -57,6 +58,9 @@ class TrainConfig:
     )  # None: offline (bc, diffusion_mlp)
     ppo: PPOHyperparameters = field(default_factory=PPOHyperparameters)
     eval: EvalSettings = field(default_factory=EvalSettings)
+    # Task options for training and evaluation, overriding the task's `train_options`,
+    # e.g. --env_options='{noise: 2.0}' (Fetch) or '{coverage: 0.5}' (Maze).
+    env_options: dict[str, Any] = field(default_factory=dict)
     total_env_steps: int = 25_000_000
     seed: int = 1
     output_dir: str | None = None  # default: outputs/train/<date>/<time>_<task>_<method>

@@ -1,7 +1,9 @@
 """The one diffusion module: cosine schedule, time-embedded MLP denoiser, epsilon loss.
 
 DRAIL and DiffAIL use it as a discriminator (the per-sample denoising loss is the signal);
-the MLP diffusion policy uses it as a generative model over actions.
+the MLP diffusion policy uses it as a generative model over actions. Any denoiser with the
+call signature `denoiser(x_t, t, cond)` works: the MLP here for vectors, or
+`lerobot_drail.vision.UNetDenoiser` for (B, C, H, W) images.
 """
 
 from __future__ import annotations
@@ -46,8 +48,12 @@ class DiffusionSchedule(nn.Module):
         return torch.cat([first, self.num_steps - 1 - first])
 
     def q_sample(self, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
-        """Sample x_t ~ q(x_t | x_0) with the given noise."""
-        return self.sqrt_alphas_cumprod[t, None] * x0 + self.sqrt_one_minus_alphas_cumprod[t, None] * noise
+        """Sample x_t ~ q(x_t | x_0) with the given noise; x0 is (B, ...) of any shape."""
+        shape = (-1,) + (1,) * (x0.dim() - 1)
+        return (
+            self.sqrt_alphas_cumprod[t].view(shape) * x0
+            + self.sqrt_one_minus_alphas_cumprod[t].view(shape) * noise
+        )
 
 
 class TimeEmbeddedMLP(nn.Module):
@@ -77,7 +83,7 @@ class TimeEmbeddedMLP(nn.Module):
 
 
 def denoising_loss(
-    denoiser: TimeEmbeddedMLP,
+    denoiser: nn.Module,
     schedule: DiffusionSchedule,
     x0: torch.Tensor,
     cond: torch.Tensor | None = None,
@@ -86,6 +92,7 @@ def denoising_loss(
 ) -> torch.Tensor:
     """Per-sample epsilon loss: mean over data dims of (eps - eps_hat(x_t, t | cond))^2, shape (B,).
 
+    x0 is (B, D) for the MLP or (B, C, H, W) for the U-Net (the mean is then over C, H, W).
     One timestep and one noise draw per sample; t defaults to antithetic sampling.
     """
     if t is None:
@@ -93,7 +100,7 @@ def denoising_loss(
     if noise is None:
         noise = torch.randn_like(x0)
     x_t = schedule.q_sample(x0, t, noise)
-    return (denoiser(x_t, t, cond) - noise).square().mean(dim=-1)
+    return (denoiser(x_t, t, cond) - noise).square().flatten(1).mean(dim=1)
 
 
 def respaced_timesteps(num_steps: int, sampling_steps: int) -> list[int]:

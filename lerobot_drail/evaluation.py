@@ -28,6 +28,7 @@ from lerobot_drail.tasks.registry import TaskSpec
 logger = logging.getLogger(__name__)
 
 OBS_STATE = "observation.state"
+OBS_IMAGE = "observation.image"
 ACTION = "action"
 
 
@@ -111,6 +112,16 @@ def check_policy_task(
     """Raises ValueError if the policy's input/output dims do not fit `task`."""
     obs_dim, act_dim = policy_dims(policy)
     origin = f"task {trained_task}" if trained_task else "another task"
+    config = getattr(policy, "config", policy)
+    image = (getattr(config, "input_features", {}) or {}).get(OBS_IMAGE)
+    image_shape = None if image is None else tuple(image.shape)
+    expected_image = None if task.image_shape is None else tuple(task.image_shape)
+    if image_shape != expected_image and (image_shape is not None or obs_dim is not None):
+        mine = f"image observations {image_shape}" if image_shape else f"obs dim {obs_dim}"
+        theirs = f"image observations {expected_image}" if expected_image else f"obs dim {task.obs_dim}"
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained for {origin} ({mine}); task {task.name} expects {theirs}"
+        )
     if obs_dim is not None and obs_dim != task.obs_dim:
         raise ValueError(
             f"checkpoint {checkpoint} was trained for {origin} (obs dim {obs_dim}); "
@@ -208,7 +219,8 @@ def evaluate_policy(
     """Runs `n_episodes` episodes of `task` and returns LeRobot's eval_info dict plus
     `per_episode` and `eval_settings`.
 
-    `policy` needs `select_action({"observation.state": (B, obs_dim)}) -> (B, action_dim)` and
+    `policy` needs `select_action({"observation.state": (B, obs_dim)}) -> (B, action_dim)`
+    (pixel tasks: `{"observation.image": (B, C, H, W) float in [0, 1]}`, as in LeRobot) and
     `reset()`; `options` override `task.train_options`; `preprocessor`/`postprocessor` are
     LeRobot processor pipelines applied around the policy. Videos of the first `n_videos`
     episodes are written to `video_dir/eval_episode_<i>.mp4`. `num_threads` is torch's intra-op
@@ -243,7 +255,8 @@ def evaluate_policy(
     if isinstance(policy, nn.Module):
         policy.eval()
     finished: list[_Episode] = []
-    obs = np.zeros((n_envs, task.obs_dim), dtype=np.float32)
+    obs_space = envs[0].observation_space
+    obs = np.zeros((n_envs, *obs_space.shape), dtype=obs_space.dtype)
     slots: list[_Episode | None] = [None] * n_envs
     next_episode = 0
 
@@ -329,7 +342,11 @@ def _cuda_devices(device: torch.device) -> list[int]:
 def _act(
     policy: Any, obs: np.ndarray, task: TaskSpec, device: torch.device, preprocessor: Any, postprocessor: Any
 ) -> np.ndarray:
-    batch: dict[str, Any] = {OBS_STATE: torch.from_numpy(np.ascontiguousarray(obs)).to(device)}
+    tensor = torch.from_numpy(np.ascontiguousarray(obs)).to(device)
+    if task.image_shape is not None:  # uint8 frames -> float [0, 1], what LeRobot batches carry
+        batch: dict[str, Any] = {OBS_IMAGE: tensor.to(torch.float32) / 255.0}
+    else:
+        batch = {OBS_STATE: tensor}
     if preprocessor is not None:
         batch["task"] = [task.description] * len(obs)
         batch = preprocessor(batch)

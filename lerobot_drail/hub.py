@@ -5,17 +5,20 @@ A published repo holds the policy's `pretrained_model/` files at its root (so
 model under `reward_model/`, `eval_info.json` and a `README.md` model card.
 
 The local hub is a folder (default `~/.cache/lerobot_drail/hub`, or `$LEROBOT_DRAIL_HUB`) in
-which the repo `user/name` lives at `<hub>/user/name/`.
+which the model repo `user/name` lives at `<hub>/user/name/` and the dataset repo `user/name`
+at `<hub>/datasets/user/name/` (a LeRobotDataset folder with our card as README.md).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
 import shutil
 import tempfile
 import uuid
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,6 +26,7 @@ from typing import Any
 HUB_ENV_VAR = "LEROBOT_DRAIL_HUB"
 DEFAULT_HUB_DIR = Path("~/.cache/lerobot_drail/hub")
 HUBS = ("local", "hf")
+DATASETS_DIR = "datasets"  # dataset repos of the local hub live under <hub>/datasets/
 PRETRAINED_DIR = "pretrained_model"
 REWARD_DIR = "reward_model"
 EVAL_INFO = "eval_info.json"
@@ -167,7 +171,10 @@ def _one_line(exc: BaseException) -> str:
     return " ".join((str(exc) or type(exc).__name__).split())
 
 
-def _upload_to_hf(folder: Path, repo_id: str, private: bool, message: str) -> str:
+@contextlib.contextmanager
+def _hf_session(what: str) -> Iterator[Any]:
+    """An `HfApi` for one publication; offline mode, connection failures and refusals by the
+    Hub become one-line `HubUnreachableError` / `HubError`s."""
     from huggingface_hub import HfApi
     from huggingface_hub.errors import HfHubHTTPError
 
@@ -176,14 +183,18 @@ def _upload_to_hf(folder: Path, repo_id: str, private: bool, message: str) -> st
         raise HubUnreachableError(
             f"cannot reach the Hugging Face Hub (offline): HF_HUB_OFFLINE is set; {hint}"
         )
-    api = HfApi()
     try:
-        url = api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
-        api.upload_folder(repo_id=repo_id, repo_type="model", folder_path=folder, commit_message=message)
+        yield HfApi()
     except _connection_errors() as e:
         raise HubUnreachableError(f"cannot reach the Hugging Face Hub: {_one_line(e)}; {hint}") from e
     except HfHubHTTPError as e:
-        raise HubError(f"the Hugging Face Hub refused the upload of {repo_id}: {_one_line(e)}") from e
+        raise HubError(f"the Hugging Face Hub refused the upload of {what}: {_one_line(e)}") from e
+
+
+def _upload_to_hf(folder: Path, repo_id: str, private: bool, message: str) -> str:
+    with _hf_session(repo_id) as api:
+        url = api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
+        api.upload_folder(repo_id=repo_id, repo_type="model", folder_path=folder, commit_message=message)
     return str(url)
 
 
@@ -476,3 +487,114 @@ def resolve_pretrained(path_or_id: str | Path, hub_dir: str | Path | None = None
             f"{ref} is neither a folder nor a repo in the local hub {hub}; "
             f"the Hugging Face Hub could not be reached: {_one_line(e)}"
         ) from e
+
+
+# --- datasets -----------------------------------------------------------------------------------
+
+
+def local_dataset_dir(repo_id: str, hub_dir: str | Path | None = None) -> Path:
+    """Folder of the dataset repo `repo_id` in the local hub."""
+    return local_hub_dir(hub_dir) / DATASETS_DIR / validate_repo_id(repo_id)
+
+
+def resolve_dataset_root(ref: str | Path) -> Path:
+    """A dataset folder, or a repo id looked up in `$HF_LEROBOT_HOME` (where lerobot-drail-convert
+    writes by default)."""
+    path = Path(ref).expanduser()
+    if path.is_dir():
+        return path
+    if path.exists():
+        raise NotADirectoryError(f"dataset {ref} is a file, not a dataset folder")
+    if _looks_like_repo_id(str(ref)):
+        from lerobot.utils.constants import HF_LEROBOT_HOME
+
+        candidate = Path(HF_LEROBOT_HOME) / str(ref)
+        if candidate.is_dir():
+            return candidate
+        raise FileNotFoundError(f"dataset {ref} is neither a folder nor a dataset in {HF_LEROBOT_HOME}")
+    raise FileNotFoundError(f"dataset {ref} does not exist")
+
+
+def _dataset_card(root: Path, repo_id: str) -> str:
+    """The dataset's own card (README.md, filled from datasets_cards/ when it was written), with
+    its repo id replaced by `repo_id`."""
+    path = root / "README.md"
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"dataset {root} has no README.md dataset card (lerobot-drail-convert writes one); "
+            "re-create it with lerobot-drail-convert"
+        )
+    card = path.read_text()
+    heading = re.search(r"^# (\S+)\s*$", card, flags=re.MULTILINE)
+    if heading and heading.group(1) != repo_id:
+        card = card.replace(heading.group(1), repo_id)
+    return card
+
+
+def publish_dataset(
+    dataset: str | Path,
+    repo_id: str,
+    hub: str = "local",
+    hub_dir: str | Path | None = None,
+    private: bool = False,
+) -> str:
+    """Publishes a LeRobotDataset folder (e.g. written by lerobot-drail-convert) as `repo_id`.
+
+    The data is checked first (it must load with `load_expert_transitions`). Local hub: the
+    folder is copied to `<hub>/datasets/<repo_id>/` and renamed into place once complete. Hugging
+    Face Hub: LeRobot's `LeRobotDataset.push_to_hub` uploads the data (and its own card), then our
+    card replaces LeRobot's README.md and the `v3.0` tag is set on that commit. Returns the folder
+    (local) or the repo URL (hf).
+    """
+    from lerobot_drail.data.load import load_expert_transitions
+
+    if hub not in HUBS:
+        raise ValueError(f"unknown hub {hub!r}; use one of: {', '.join(HUBS)}")
+    validate_repo_id(repo_id)
+    root = resolve_dataset_root(dataset)
+    load_expert_transitions(root, trim_at_success=False)  # raises DatasetError on a bad dataset
+    card = _dataset_card(root, repo_id)
+
+    if hub == "local":
+        target = local_dataset_dir(repo_id, hub_dir)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes it private
+        try:
+            _copy_tree_files(root, staging)
+            (staging / "README.md").write_text(card)
+            _replace_dir(staging, target)
+        finally:
+            if staging.exists():
+                shutil.rmtree(staging, ignore_errors=True)
+        return str(target)
+    return _push_dataset_to_hf(root, repo_id, card, private)
+
+
+def _push_dataset_to_hf(root: Path, repo_id: str, card: str, private: bool) -> str:
+    from huggingface_hub.errors import RevisionNotFoundError
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_drail.data.record import CODEBASE_VERSION
+
+    with _hf_session(f"dataset {repo_id}") as api:
+        # Fails before any upload when the Hub cannot be reached.
+        url = api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True)
+        dataset = LeRobotDataset(repo_id, root=root)
+        dataset.push_to_hub(
+            tags=["drail", "imitation-learning"], license="apache-2.0", tag_version=False, private=private
+        )
+        # push_to_hub wrote LeRobot's generic card over ours: put ours back, then tag that commit.
+        api.upload_file(
+            path_or_fileobj=card.encode(),
+            path_in_repo="README.md",
+            repo_id=repo_id,
+            repo_type="dataset",
+            commit_message="Dataset card",
+        )
+        with contextlib.suppress(RevisionNotFoundError):
+            api.delete_tag(repo_id, tag=CODEBASE_VERSION, repo_type="dataset")
+        api.create_tag(repo_id, tag=CODEBASE_VERSION, repo_type="dataset")
+    return str(url)

@@ -78,3 +78,30 @@ class RunningMeanStd(nn.Module):
     def scale(self, x: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
         """x / std without centring (used for return-based reward scaling)."""
         return x / torch.sqrt(self.var + eps).to(x.dtype)
+
+
+class IdentityNormalizer(nn.Module):
+    """The observation "normaliser" of pixel tasks: frames are not running-normalised (the
+    image models scale uint8 frames to [0, 1] themselves), so `normalize` returns its input
+    unchanged (uint8 stays uint8) and `update` does nothing. No buffers."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.frozen = False
+        self.clip = None
+
+    def update(self, batch: torch.Tensor) -> None:
+        pass
+
+    def normalize(self, x: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
+        return x
+
+
+def make_obs_normalizer(
+    obs_shape: Sequence[int], clip: float | None = 10.0
+) -> RunningMeanStd | IdentityNormalizer:
+    """RunningMeanStd for (dim,) vector observations, IdentityNormalizer for (C, H, W) images."""
+    shape = tuple(obs_shape)
+    if len(shape) == 3:
+        return IdentityNormalizer()
+    return RunningMeanStd(shape[0], clip=clip)

@@ -15,10 +15,13 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 
@@ -27,19 +30,25 @@ def run_dir(runs: Path, seed: int) -> Path:
 
 
 def launch(
-    config: str, seed: int, runs: Path, total: int, eval_every: int, extra: list[str]
+    config: str, seed: int, runs: Path, total: int | None, eval_every: int | None, extra: list[str]
 ) -> subprocess.Popen:
+    """Start (or resume) one training run; `total=None` keeps the config's budget (offline runs)."""
     out = run_dir(runs, seed)
     resume = (out / "checkpoints" / "last").exists()
+    budget = []
+    if total is not None:
+        budget = [
+            f"--total_env_steps={total}",
+            f"--eval.every_env_steps={eval_every}",
+            f"--save_every_env_steps={eval_every}",
+        ]
     cmd = [
         sys.executable,
         "-m",
         "lerobot_drail.scripts.train",
         f"--config_path={config}",
         f"--seed={seed}",
-        f"--total_env_steps={total}",
-        f"--eval.every_env_steps={eval_every}",
-        f"--save_every_env_steps={eval_every}",
+        *budget,
         f"--output_dir={out}",
         "--progress=false",
         *extra,
@@ -47,11 +56,32 @@ def launch(
     if resume:
         cmd.append("--resume=true")
     elif out.exists():
-        raise SystemExit(f"{out} exists without a checkpoint; remove it to start over")
+        # A run stopped before its first checkpoint has nothing to resume from.
+        print(f"restarting {out}: it has no checkpoint to resume from", flush=True)
+        shutil.rmtree(out)
     runs.mkdir(parents=True, exist_ok=True)
     log = open(runs / f"seed{seed}.log", "a")  # noqa: SIM115
     print(("resuming " if resume else "starting ") + " ".join(cmd), flush=True)
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+
+
+def run_queue(jobs: dict[str, Callable[[], subprocess.Popen]], parallel: int) -> list[str]:
+    """Run the named job starters, at most `parallel` at a time; returns the names that failed."""
+    pending = list(jobs)
+    active: dict[str, subprocess.Popen] = {}
+    failed = []
+    while pending or active:
+        while pending and len(active) < parallel:
+            name = pending.pop(0)
+            active[name] = jobs[name]()
+        time.sleep(5)
+        for name, proc in list(active.items()):
+            if proc.poll() is not None:
+                del active[name]
+                if proc.returncode != 0:
+                    failed.append(name)
+                print(f"{name} finished with exit code {proc.returncode}", flush=True)
+    return failed
 
 
 def eval_curve(metrics_path: Path) -> list[tuple[int, float, float]]:
@@ -142,7 +172,8 @@ def report(
         f"Command: `{command}`",
         "",
         f"Machine: {machine}. Each point: 100 evaluation "
-        "episodes (stochastic policy, seeds 1000..1099, all 26 cells), mean +- std over seeds.",
+        "episodes (stochastic policy, frozen statistics, eval seeds from 1000, the task's training "
+        "setting: all 26 cells for Maze, noise 1.50 for Fetch), mean +- std over seeds.",
         "",
         "| env steps | success rate (%) | seeds | per seed | mean wall time (s) |",
         "|---:|---:|---:|---|---:|",
@@ -206,23 +237,15 @@ def main() -> None:
     runs, out = Path(args.runs), Path(args.out)
     command = "python " + " ".join(sys.argv)
     if not args.report_only:
-        pending = list(args.seeds)
-        active: list[subprocess.Popen] = []
-        failed = []
-        while pending or active:
-            while pending and len(active) < args.jobs:
-                seed = pending.pop(0)
-                proc = launch(args.config, seed, runs, args.total_env_steps, args.eval_every, args.extra)
-                proc.seed = seed  # type: ignore[attr-defined]
-                active.append(proc)
-            time.sleep(5)
-            for proc in [p for p in active if p.poll() is not None]:
-                active.remove(proc)
-                if proc.returncode != 0:
-                    failed.append(proc.seed)  # type: ignore[attr-defined]
-                print(f"seed {proc.seed} finished with exit code {proc.returncode}", flush=True)  # type: ignore[attr-defined]
+        jobs = {
+            f"seed {seed}": partial(
+                launch, args.config, seed, runs, args.total_env_steps, args.eval_every, args.extra
+            )
+            for seed in args.seeds
+        }
+        failed = run_queue(jobs, args.jobs)
         if failed:
-            print(f"seeds {failed} failed; see {runs}/seed<k>.log", file=sys.stderr)
+            print(f"{', '.join(failed)} failed; see {runs}/seed<k>.log", file=sys.stderr)
     report(runs, args.seeds, out, args.title, command, args.note, config=args.config)
 
 

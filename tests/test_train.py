@@ -135,6 +135,7 @@ def run_cli(*args):
         (["--reward_model.type=nope"], "nope"),
         (["--bogus_field=1"], "unrecognized arguments"),
         (["--dataset.root=/nonexistent/dataset"], "no dataset at"),
+        (["--env_options={bogus: 1}"], "unknown option(s) bogus for task maze"),
     ],
 )
 def test_cli_bad_input(tmp_path, args, message):

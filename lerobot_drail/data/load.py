@@ -17,6 +17,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
+from lerobot_drail.data.images import IMAGE_KEY, decode_images
+
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec
 
@@ -35,7 +37,7 @@ class DatasetError(ValueError):
 class ExpertTransitions:
     """Expert (state, action) pairs, concatenated over episodes in recording order."""
 
-    obs: torch.Tensor  # [N, obs_dim] float32
+    obs: torch.Tensor  # [N, obs_dim] float32; pixel tasks: [N, C, H, W] uint8
     actions: torch.Tensor  # [N, action_dim] float32
     episode_index: torch.Tensor  # [N] int64, the dataset's episode index of each transition
     n_episodes: int
@@ -64,7 +66,9 @@ def load_expert_transitions(
     With `trim_at_success`, each episode is cut after its first frame whose `next.success` is
     true (that frame included) and episodes that never succeed are dropped; otherwise the data
     is returned as recorded. `max_transitions` keeps the first N transitions (after trimming).
-    With `task`, the observation and action dims are checked against it. `repo_id` (default:
+    With `task`, the observation and action dims are checked against it. A dataset with an
+    `observation.image` feature (a pixel task) gives uint8 [N, C, H, W] observations, decoded
+    from its embedded PNGs (`lerobot_drail.data.images`). `repo_id` (default:
     derived from the folder name) is only recorded in the result. Raises `DatasetError`.
     """
     root = Path(root)
@@ -72,15 +76,18 @@ def load_expert_transitions(
         raise DatasetError(f"max_transitions must be positive, got {max_transitions}")
     info = _read_info(root, task)
     features = info.get("features", {})
-    required = [OBS_KEY, ACTION_KEY, "episode_index", "index"] + ([SUCCESS_KEY] if trim_at_success else [])
+    is_image = task.is_image if task is not None else IMAGE_KEY in features and OBS_KEY not in features
+    obs_key = IMAGE_KEY if is_image else OBS_KEY
+    required = [obs_key, ACTION_KEY, "episode_index", "index"] + ([SUCCESS_KEY] if trim_at_success else [])
     missing = [key for key in required if key not in features]
     if missing:
         raise DatasetError(f"dataset {root} lacks the required feature(s) {', '.join(missing)}")
-    obs_dim = _feature_dim(root, features, OBS_KEY)
+    image_shape = _image_shape(root, features, task) if is_image else None
+    obs_dim = None if is_image else _feature_dim(root, features, OBS_KEY)
     action_dim = _feature_dim(root, features, ACTION_KEY)
     if task is not None:
         for key, dim, expected in (
-            (OBS_KEY, obs_dim, task.obs_dim),
+            (OBS_KEY, obs_dim, None if is_image else task.obs_dim),
             (ACTION_KEY, action_dim, task.action_dim),
         ):
             if dim != expected:
@@ -89,10 +96,18 @@ def load_expert_transitions(
                 )
 
     table = _read_frames(root, required, info)
-    obs = _matrix(root, table, OBS_KEY, obs_dim)
+    if is_image:
+        try:
+            obs = decode_images(table.column(IMAGE_KEY), image_shape)
+        except ValueError as e:
+            raise DatasetError(f"dataset {root} has unreadable {IMAGE_KEY} frames: {e}") from None
+    else:
+        obs = _matrix(root, table, OBS_KEY, obs_dim)
     actions = _matrix(root, table, ACTION_KEY, action_dim)
     episode = table.column("episode_index").to_numpy().astype(np.int64)
-    for key, values in ((OBS_KEY, obs), (ACTION_KEY, actions)):
+    for key, values in ((OBS_KEY, None if is_image else obs), (ACTION_KEY, actions)):
+        if values is None:
+            continue
         bad = ~np.isfinite(values).all(axis=1)
         if bad.any():
             raise DatasetError(
@@ -119,6 +134,24 @@ def load_expert_transitions(
         repo_id=repo_id or default_repo_id(root),
         fps=info.get("fps"),
     )
+
+
+def _image_shape(root: Path, features: dict, task: TaskSpec | None) -> tuple[int, int, int]:
+    """The (H, W, C) shape of the image feature, checked against the task's (C, H, W)."""
+    feature = features[IMAGE_KEY]
+    shape = feature.get("shape")
+    if feature.get("dtype") != "image" or not isinstance(shape, list | tuple) or len(shape) != 3:
+        raise DatasetError(
+            f"dataset {root} has {IMAGE_KEY} of dtype {feature.get('dtype')!r} and shape {shape}, expected an (H, W, C) image"
+        )
+    shape = tuple(int(v) for v in shape)
+    if task is not None:
+        c, h, w = task.image_shape
+        if shape != (h, w, c):
+            raise DatasetError(
+                f"dataset {root} has {IMAGE_KEY} of shape {shape} but task {task.name} expects {(h, w, c)}"
+            )
+    return shape
 
 
 def _read_info(root: Path, task: TaskSpec | None) -> dict:
@@ -170,7 +203,9 @@ def _read_frames(root: Path, columns: list[str], info: dict) -> pa.Table:
 
 def _matrix(root: Path, table: pa.Table, key: str, dim: int) -> np.ndarray:
     column = table.column(key).combine_chunks()
-    values = column.flatten().to_numpy(zero_copy_only=False)
+    # LeRobot stores a feature of shape (1,) as a plain scalar column, wider ones as lists.
+    is_list = pa.types.is_list(column.type) or pa.types.is_fixed_size_list(column.type)
+    values = (column.flatten() if is_list else column).to_numpy(zero_copy_only=False)
     if column.null_count or values.size != len(column) * dim:
         raise DatasetError(f"dataset {root} has {key} rows that are missing or not of dim {dim}")
     return values.astype(np.float32).reshape(len(column), dim)

@@ -2,6 +2,8 @@
 
 The dataset is written into a temporary sibling folder and renamed onto `root` only once it
 is complete (parquet closed, metadata finalized, card written), so `root` is never half-written.
+`write_episodes_dataset` is the same writer for episodes that come from elsewhere (a converted
+demonstration file, `lerobot_drail.data.original`).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import os
 import shutil
 import string
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -47,8 +49,10 @@ class RecordSummary:
 
 
 @dataclass
-class _Episode:
-    obs: np.ndarray  # [T, obs_dim] float32, observation before each action
+class Episode:
+    """One episode as written into a dataset (one frame per transition)."""
+
+    obs: np.ndarray  # [T, obs_dim] float32 (pixel tasks: [T, C, H, W] uint8), observation before each action
     actions: np.ndarray  # [T, action_dim] float32, executed (clipped) action
     rewards: np.ndarray  # [T] float32
     success: np.ndarray  # [T] bool
@@ -56,11 +60,24 @@ class _Episode:
     def __len__(self) -> int:
         return len(self.actions)
 
+    def head(self, n: int) -> Episode:
+        """The first `n` transitions (an episode cut at a transition budget)."""
+        return Episode(self.obs[:n], self.actions[:n], self.rewards[:n], self.success[:n])
+
 
 def dataset_features(task: TaskSpec) -> dict[str, dict[str, Any]]:
-    """The LeRobot feature schema of an expert dataset of `task`."""
+    """The LeRobot feature schema of an expert dataset of `task` (pixel tasks store their
+    observation as the image `observation.image`, see `lerobot_drail.data.images`)."""
+    if task.is_image:
+        from lerobot_drail.data.images import IMAGE_KEY, image_feature
+
+        obs_feature = {IMAGE_KEY: image_feature(task)}
+    else:
+        obs_feature = {
+            "observation.state": {"dtype": "float32", "shape": (task.obs_dim,), "names": list(task.obs_names)}
+        }
     return {
-        "observation.state": {"dtype": "float32", "shape": (task.obs_dim,), "names": list(task.obs_names)},
+        **obs_feature,
         "action": {"dtype": "float32", "shape": (task.action_dim,), "names": list(task.action_names)},
         "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
         "next.done": {"dtype": "bool", "shape": (1,), "names": None},
@@ -82,15 +99,27 @@ def record_expert_dataset(
     options: dict | None = None,
     expert_kwargs: dict | None = None,
     overwrite: bool = False,
+    n_transitions: int | None = None,
 ) -> RecordSummary:
     """Roll out `task`'s scripted expert and keep its successful episodes as a LeRobotDataset.
 
     Attempt k resets the env with seed `seed + k`; attempts stop once `n_episodes` successes
     are kept (default `task.default_episodes`) and at most `2 * n_episodes` are made.
+    With a transition budget instead (`n_transitions`, or `task.default_transitions` when
+    neither count is given), episodes are kept until they hold `n_transitions` frames and the
+    last one is cut at the budget; attempts stop with an error once more than half fail.
     Raises `FileExistsError` if `root` exists and `overwrite` is False; with `overwrite` the
     old dataset is replaced only after the new one is complete.
     """
     root = Path(root)
+    if n_episodes is not None and n_transitions is not None:
+        raise ValueError("give either n_episodes or n_transitions, not both")
+    if n_episodes is None and n_transitions is None:
+        n_transitions = task.default_transitions
+    if n_transitions is not None:
+        if isinstance(n_transitions, bool) or not isinstance(n_transitions, int) or n_transitions <= 0:
+            raise ValueError(f"n_transitions must be a positive integer, got {n_transitions!r}")
+        n_episodes = -(-n_transitions // task.horizon)  # at least this many episodes
     n_episodes = task.default_episodes if n_episodes is None else n_episodes
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes <= 0:
         raise ValueError(f"n_episodes must be a positive integer, got {n_episodes!r}")
@@ -104,16 +133,13 @@ def record_expert_dataset(
     try:
         expert = task.make_expert(seed=seed, **(expert_kwargs or {}))
         card_values = _static_card_values(
-            task, env, expert, repo_id, n_episodes, seed, env_options, expert_kwargs
+            task, env, expert, repo_id, n_episodes, seed, env_options, expert_kwargs, n_transitions
         )
         _check_placeholders(template, set(card_values) | _DYNAMIC_CARD_KEYS, task)
 
-        created_parents = [p for p in reversed(root.parents) if not p.exists()]
-        root.parent.mkdir(parents=True, exist_ok=True)
-        tmp = root.parent / f".{root.name}.tmp-{os.getpid()}"
-        shutil.rmtree(tmp, ignore_errors=True)
-        try:
-            kept, attempts = _record_into(tmp, task, env, expert, repo_id, n_episodes, seed)
+        def write(tmp: Path) -> None:
+            nonlocal kept, attempts
+            kept, attempts = _record_into(tmp, task, env, expert, repo_id, n_episodes, seed, n_transitions)
             n_frames = sum(len(ep) for ep in kept)
             success_rate = len(kept) / attempts
             card = template.format_map(
@@ -125,20 +151,20 @@ def record_expert_dataset(
                     "expert_success_rate": f"{success_rate:.3f}",
                     "expert_success_percent": f"{100 * success_rate:.1f}",
                     "mean_episode_length": f"{n_frames / len(kept):.1f}",
+                    "episode_returns": ", ".join(f"{float(ep.rewards.sum()):.1f}" for ep in kept),
                     "date": datetime.now(UTC).date().isoformat(),
                 }
             )
             (tmp / "README.md").write_text(card)
-            _replace(tmp, root)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            for parent in reversed(created_parents):
-                if parent.is_dir() and not any(parent.iterdir()):
-                    parent.rmdir()
-            raise
+
+        kept: list[Episode] = []
+        attempts = 0
+        _write_atomically(root, write)
     finally:
         env.close()
 
+    n_frames = sum(len(ep) for ep in kept)
+    success_rate = len(kept) / attempts
     return RecordSummary(
         root=root,
         repo_id=repo_id,
@@ -149,6 +175,53 @@ def record_expert_dataset(
         options=env_options,
         seed=seed,
     )
+
+
+def write_episodes_dataset(
+    task: TaskSpec,
+    root: Path,
+    repo_id: str,
+    episodes: Iterable[Episode],
+    card: str,
+    overwrite: bool = False,
+) -> None:
+    """Writes `episodes` as a LeRobotDataset of `task` (the schema of `dataset_features`) with
+    `card` as its README.md, atomically like `record_expert_dataset`."""
+    root = Path(root)
+    _check_destination(root, overwrite)
+
+    def write(tmp: Path) -> None:
+        dataset = _create_dataset(tmp, task, repo_id)
+        try:
+            with _quiet_datasets():
+                for episode in episodes:
+                    _add_episode(dataset, task, episode)
+        except BaseException:
+            with suppress(Exception):
+                dataset.finalize()
+            raise
+        dataset.finalize()
+        (tmp / "README.md").write_text(card)
+
+    _write_atomically(root, write)
+
+
+def _write_atomically(root: Path, write: Callable[[Path], None]) -> None:
+    """Runs `write(tmp)` on a temporary sibling of `root`, then renames it onto `root`; on any
+    failure neither the temporary folder nor parents created for it are left behind."""
+    created_parents = [p for p in reversed(root.parents) if not p.exists()]
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = root.parent / f".{root.name}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        write(tmp)
+        _replace(tmp, root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        for parent in reversed(created_parents):
+            if parent.is_dir() and not any(parent.iterdir()):
+                parent.rmdir()
+        raise
 
 
 def _check_destination(root: Path, overwrite: bool) -> None:
@@ -162,26 +235,34 @@ def _check_destination(root: Path, overwrite: bool) -> None:
 
 
 def _record_into(
-    tmp: Path, task: TaskSpec, env: Any, expert: Any, repo_id: str, n_episodes: int, seed: int
-) -> tuple[list[_Episode], int]:
+    tmp: Path,
+    task: TaskSpec,
+    env: Any,
+    expert: Any,
+    repo_id: str,
+    n_episodes: int,
+    seed: int,
+    n_transitions: int | None = None,
+) -> tuple[list[Episode], int]:
     """Writes the dataset into `tmp`; returns the kept episodes and the number of attempts."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    dataset = LeRobotDataset.create(
-        repo_id,
-        fps=int(task.fps),
-        features=dataset_features(task),
-        root=tmp,
-        robot_type=task.robot_type,
-        use_videos=False,
-    )
-    kept: list[_Episode] = []
+    dataset = _create_dataset(tmp, task, repo_id)
+    kept: list[Episode] = []
     max_attempts = 2 * n_episodes
     attempts = 0
+    frames = 0
+
+    def done() -> bool:
+        return len(kept) >= n_episodes if n_transitions is None else frames >= n_transitions
+
     try:
         with _quiet_datasets():
-            while len(kept) < n_episodes:
-                if len(kept) + (max_attempts - attempts) < n_episodes:
+            while not done():
+                if n_transitions is not None and attempts - len(kept) > max(n_episodes, len(kept)):
+                    raise ExpertFailedError(
+                        f"the {task.name} expert succeeded in only {len(kept)} of {attempts} episodes "
+                        f"(fewer than half); cannot collect {n_transitions} transitions"
+                    )
+                if n_transitions is None and len(kept) + (max_attempts - attempts) < n_episodes:
                     raise ExpertFailedError(
                         f"the {task.name} expert succeeded in only {len(kept)} of {attempts} episodes "
                         f"(fewer than half); cannot collect {n_episodes} successful demonstrations "
@@ -189,23 +270,15 @@ def _record_into(
                     )
                 episode = _rollout(task, env, expert, seed + attempts)
                 attempts += 1
-                if not episode.success[-1]:
+                # Tasks without a success flag (e.g. Sine) keep every episode.
+                if task.success_metric and not episode.success[-1]:
                     continue
+                if n_transitions is not None and frames + len(episode) > n_transitions:
+                    episode = episode.head(n_transitions - frames)
+                frames += len(episode)
                 kept.append(episode)
-                # Only successful episodes reach the writer, so no episode buffer is ever discarded.
-                for t in range(len(episode)):
-                    last = t == len(episode) - 1
-                    dataset.add_frame(
-                        {
-                            "observation.state": episode.obs[t],
-                            "action": episode.actions[t],
-                            "next.reward": episode.rewards[t : t + 1],
-                            "next.done": np.array([last]),
-                            "next.success": episode.success[t : t + 1],
-                            "task": task.description,
-                        }
-                    )
-                dataset.save_episode()
+                # Only kept episodes reach the writer, so no episode buffer is ever discarded.
+                _add_episode(dataset, task, episode)
     except BaseException:
         # Close the parquet writers before the caller deletes the folder: otherwise a later
         # garbage-collected finalize() would recreate files inside it.
@@ -213,7 +286,46 @@ def _record_into(
             dataset.finalize()
         raise
     dataset.finalize()
+    if task.is_image:
+        from lerobot_drail.data.images import remove_empty_image_dirs
+
+        remove_empty_image_dirs(tmp)
     return kept, attempts
+
+
+def _create_dataset(tmp: Path, task: TaskSpec, repo_id: str) -> Any:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    return LeRobotDataset.create(
+        repo_id,
+        fps=int(task.fps),
+        features=dataset_features(task),
+        root=tmp,
+        robot_type=task.robot_type,
+        use_videos=False,
+    )
+
+
+def _add_episode(dataset: Any, task: TaskSpec, episode: Episode) -> None:
+    if task.is_image:
+        from lerobot_drail.data.images import IMAGE_KEY, to_pil
+
+        obs_frames = [{IMAGE_KEY: to_pil(obs)} for obs in episode.obs]
+    else:
+        obs_frames = [{"observation.state": obs} for obs in episode.obs]
+    for t in range(len(episode)):
+        last = t == len(episode) - 1
+        dataset.add_frame(
+            {
+                **obs_frames[t],
+                "action": episode.actions[t],
+                "next.reward": episode.rewards[t : t + 1],
+                "next.done": np.array([last]),
+                "next.success": episode.success[t : t + 1],
+                "task": task.description,
+            }
+        )
+    dataset.save_episode()
 
 
 @contextmanager
@@ -230,13 +342,14 @@ def _quiet_datasets() -> Iterator[None]:
             datasets.enable_progress_bars()
 
 
-def _rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> _Episode:
+def _rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> Episode:
     obs, _ = env.reset(seed=seed)
     expert.reset(env, obs)
     low, high = env.action_space.low, env.action_space.high
     obs_list, act_list, rew_list, succ_list = [], [], [], []
+    obs_dtype = np.uint8 if task.is_image else np.float32
     while True:
-        obs = np.asarray(obs, dtype=np.float32)
+        obs = np.asarray(obs, dtype=obs_dtype)
         action = np.clip(np.asarray(expert.act(obs), dtype=np.float32), low, high).astype(np.float32)
         next_obs, reward, terminated, truncated, info = env.step(action)
         obs_list.append(obs)
@@ -246,16 +359,17 @@ def _rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> _Episode:
         obs = next_obs
         if terminated or truncated:
             break
-    episode = _Episode(
+    episode = Episode(
         obs=np.stack(obs_list),
         actions=np.stack(act_list),
         rewards=np.asarray(rew_list, dtype=np.float32),
         success=np.asarray(succ_list, dtype=bool),
     )
-    if episode.obs.shape[1] != task.obs_dim or episode.actions.shape[1] != task.action_dim:
+    obs_shape = tuple(task.image_shape) if task.is_image else (task.obs_dim,)
+    if episode.obs.shape[1:] != obs_shape or episode.actions.shape[1] != task.action_dim:
         raise ValueError(
-            f"task {task.name} declares obs/action dims {task.obs_dim}/{task.action_dim} but its env "
-            f"produced {episode.obs.shape[1]}/{episode.actions.shape[1]}"
+            f"task {task.name} declares obs shape {obs_shape} and action dim {task.action_dim} but its env "
+            f"produced {episode.obs.shape[1:]}/{episode.actions.shape[1]}"
         )
     return episode
 
@@ -284,6 +398,7 @@ _DYNAMIC_CARD_KEYS = {
     "expert_success_rate",
     "expert_success_percent",
     "mean_episode_length",
+    "episode_returns",
     "date",
 }
 
@@ -327,6 +442,12 @@ def _card_template(task: TaskSpec) -> str:
     return path.read_text()
 
 
+def fill_card(template: str, values: dict[str, Any], task: TaskSpec) -> str:
+    """`template` (a datasets_cards/ file) with its placeholders filled from `values`."""
+    _check_placeholders(template, set(values), task)
+    return template.format_map(values)
+
+
 def _check_placeholders(template: str, known: set[str], task: TaskSpec) -> None:
     fields = {
         name.split(".")[0].split("[")[0] for _, name, _, _ in string.Formatter().parse(template) if name
@@ -339,30 +460,8 @@ def _check_placeholders(template: str, known: set[str], task: TaskSpec) -> None:
         )
 
 
-def _static_card_values(
-    task: TaskSpec,
-    env: Any,
-    expert: Any,
-    repo_id: str,
-    n_episodes: int,
-    seed: int,
-    env_options: dict[str, Any],
-    expert_kwargs: dict | None,
-) -> dict[str, Any]:
-    from importlib.metadata import version
-
-    cells = getattr(env.unwrapped, "cells", None)
-    action_noise = getattr(expert, "action_noise", (expert_kwargs or {}).get("action_noise"))
-    command = [
-        f"lerobot-drail-convert --task={task.name}",
-        f"--repo_id={repo_id}",
-        f"--n_episodes={n_episodes}",
-        f"--seed={seed}",
-    ]
-    if "coverage" in env_options:
-        command.append(f"--coverage={env_options['coverage']}")
-    if action_noise is not None:
-        command.append(f"--action_noise={action_noise}")
+def task_card_values(task: TaskSpec, repo_id: str) -> dict[str, Any]:
+    """The card placeholders every dataset of `task` shares, recorded or converted."""
     return {
         "repo_id": repo_id,
         "task": task.name,
@@ -375,9 +474,42 @@ def _static_card_values(
         "action_dim": task.action_dim,
         "obs_names": ", ".join(task.obs_names),
         "action_names": ", ".join(task.action_names),
+    }
+
+
+def _static_card_values(
+    task: TaskSpec,
+    env: Any,
+    expert: Any,
+    repo_id: str,
+    n_episodes: int,
+    seed: int,
+    env_options: dict[str, Any],
+    expert_kwargs: dict | None,
+    n_transitions: int | None = None,
+) -> dict[str, Any]:
+    from importlib.metadata import version
+
+    cells = getattr(env.unwrapped, "cells", None)
+    action_noise = getattr(expert, "action_noise", (expert_kwargs or {}).get("action_noise"))
+    command = [
+        f"lerobot-drail-convert --task={task.name}",
+        f"--repo_id={repo_id}",
+        f"--n_episodes={n_episodes}" if n_transitions is None else f"--n_transitions={n_transitions}",
+        f"--seed={seed}",
+    ]
+    if "coverage" in env_options:
+        command.append(f"--coverage={env_options['coverage']}")
+    if "noise" in env_options:
+        command.append(f"--noise={env_options['noise']}")
+    if action_noise is not None:
+        command.append(f"--action_noise={action_noise}")
+    return {
+        **task_card_values(task, repo_id),
         "seed": seed,
         "options": ", ".join(f"{k}={v}" for k, v in env_options.items()) or "none",
         "coverage": env_options.get("coverage", "n/a"),
+        "noise": env_options.get("noise", "n/a"),
         "coverage_cells": ", ".join(f"({i}, {j})" for i, j in cells) if cells is not None else "n/a",
         "n_coverage_cells": len(cells) if cells is not None else "n/a",
         "action_noise": action_noise if action_noise is not None else "n/a",

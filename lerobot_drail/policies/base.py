@@ -1,4 +1,4 @@
-"""The config base of the package's state-based policies (ppo, bc, diffusion_mlp)."""
+"""The config base of the package's policies (ppo, bc, diffusion_mlp), on states or pixels."""
 
 from __future__ import annotations
 
@@ -7,18 +7,24 @@ from dataclasses import dataclass, field
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.optim.optimizers import AdamConfig
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
+
+from lerobot_drail.vision import image_shape_of, observation_key
 
 
 @dataclass
 class StatePolicyConfig(PreTrainedConfig):
-    """An MLP policy from `observation.state` to `action`, one step at a time (no chunks).
+    """A policy from `observation.state` (an MLP) or `observation.image` (a CNN trunk, see
+    `lerobot_drail.vision`) to `action`, one step at a time (no chunks). The trunk follows the
+    input feature: a VISUAL `observation.image` of shape (C, H, W) selects the image networks.
 
     Default normalisation: states MEAN_STD with the dataset's statistics (LeRobot processors),
-    actions raw. Adam with gradient-norm clipping.
+    images IDENTITY (frames in [0, 1], or uint8 scaled by the model), actions raw. Adam with
+    gradient-norm clipping.
     """
 
     hidden_dims: list[int] = field(default_factory=lambda: [256, 256])
+    cnn_feature_dim: int = 512  # image inputs only: width of the CNN features fed to the MLP
     optimizer_lr: float = 1e-4
     optimizer_eps: float = 1e-8
     grad_clip_norm: float = 0.5
@@ -58,12 +64,25 @@ class StatePolicyConfig(PreTrainedConfig):
     def get_scheduler_preset(self) -> None:
         return None
 
+    @property
+    def obs_key(self) -> str:
+        """The observation the policy reads: `observation.image` if it has one, else `observation.state`."""
+        return observation_key(self.input_features)
+
+    @property
+    def image_shape(self) -> tuple[int, int, int] | None:
+        """(C, H, W) of the image input, None for a state policy."""
+        return image_shape_of(self.input_features)
+
     def validate_features(self) -> None:
-        if OBS_STATE not in self.input_features:
+        key = self.obs_key
+        if key not in self.input_features:
             raise ValueError(
-                f"{self.type} needs a '{OBS_STATE}' input feature, got {sorted(self.input_features)}"
+                f"{self.type} needs a '{OBS_STATE}' or '{OBS_IMAGE}' input feature, "
+                f"got {sorted(self.input_features)}"
             )
-        if self.input_features[OBS_STATE].type is not FeatureType.STATE:
-            raise ValueError(f"{self.type}: '{OBS_STATE}' must be a STATE feature")
+        expected = FeatureType.VISUAL if key == OBS_IMAGE else FeatureType.STATE
+        if self.input_features[key].type is not expected:
+            raise ValueError(f"{self.type}: '{key}' must be a {expected.name} feature")
         if ACTION not in self.output_features:
             raise ValueError(f"{self.type} needs an '{ACTION}' output feature")

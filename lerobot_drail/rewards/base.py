@@ -5,10 +5,16 @@ discriminator sees running-normalised states (the same running statistics as the
 stored in the model as `obs_normalizer`) and raw actions. The public LeRobot API
 (`compute_reward`, `forward`) takes raw observations; the `*_normalized` methods are what the
 training loop calls on rollout tensors that are already normalised.
+
+Pixel tasks: with an `observation.image` input feature (set by `set_dims` from a (C, H, W)
+shape) each model switches to its image network (`lerobot_drail.vision`), and
+`obs_normalizer` is the identity: frames travel as uint8 (or float in [0, 1]) and are scaled
+inside the networks.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,10 +24,11 @@ from lerobot.configs.rewards import RewardModelConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
 from lerobot.rewards.pretrained import PreTrainedRewardModel
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 from torch import Tensor
 
-from lerobot_drail.nn import RunningMeanStd
+from lerobot_drail.nn import RunningMeanStd, make_obs_normalizer
+from lerobot_drail.vision import image_shape_of, observation_features, observation_key, to_unit_frames
 
 
 @dataclass
@@ -37,6 +44,14 @@ class AdversarialRewardConfig(RewardModelConfig):
     normalize_reward: bool = False  # divide by the running std of the discounted reward return
     reward_gamma: float = 0.99
     obs_clip: float = 10.0
+    # "airl": r = log D - log(1 - D) (the paper's default); "gail": r = -log(1 - D), the GAIL
+    # objective the paper uses for DRAIL, DiffAIL and GAIL on CarRacing (appendix, reward
+    # function details). WAIL's reward is its critic value either way.
+    reward_type: str = "airl"
+    # Image inputs only: width of the CNN features (gail, gail_gp, wail) and the U-Net
+    # channels (drail, diffail; GroupNorm with 4 groups, 2 ResNet layers per level).
+    cnn_feature_dim: int = 512
+    unet_channels: list[int] = field(default_factory=lambda: [4, 8, 16])
     device: str | None = "cpu"
 
     def __post_init__(self) -> None:
@@ -47,23 +62,40 @@ class AdversarialRewardConfig(RewardModelConfig):
             raise ValueError(f"reward_model.batch_size must be a positive even number, got {self.batch_size}")
         if self.learning_rate <= 0:
             raise ValueError(f"reward_model.learning_rate must be positive, got {self.learning_rate}")
+        if self.reward_type not in ("airl", "gail"):
+            raise ValueError(f"reward_model.reward_type must be 'airl' or 'gail', got {self.reward_type!r}")
 
     def get_optimizer_preset(self) -> OptimizerConfig:
         return AdamConfig(lr=self.learning_rate, grad_clip_norm=1e9)
 
-    def set_dims(self, obs_dim: int, action_dim: int) -> None:
+    def set_dims(self, obs_dim: int | Sequence[int], action_dim: int) -> None:
+        """Input features from an observation dim (or shape: (C, H, W) for images) and action dim."""
+        obs_shape = (obs_dim,) if isinstance(obs_dim, int) else tuple(obs_dim)
         self.input_features = {
-            OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(obs_dim,)),
+            **observation_features(obs_shape),
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(action_dim,)),
         }
 
     def validate_features(self) -> None:
-        for key in (OBS_STATE, ACTION):
+        for key in (self.obs_key, ACTION):
             if key not in self.input_features:
                 raise ValueError(
                     f"reward model {self.type!r} needs input feature {key!r}; "
                     f"got {sorted(self.input_features)} (set them with config.set_dims)"
                 )
+
+    @property
+    def obs_key(self) -> str:
+        """`observation.image` for a pixel discriminator, else `observation.state`."""
+        return observation_key(self.input_features)
+
+    @property
+    def image_shape(self) -> tuple[int, int, int] | None:
+        return image_shape_of(self.input_features)
+
+    @property
+    def obs_shape(self) -> tuple[int, ...]:
+        return tuple(self.input_features[self.obs_key].shape)
 
     @property
     def obs_dim(self) -> int:
@@ -90,17 +122,27 @@ class AdversarialRewardModel(PreTrainedRewardModel):
         super().__init__(config)
         if not config.input_features and dataset_meta is not None:
             config.set_dims(
-                dataset_meta.features[OBS_STATE]["shape"][0], dataset_meta.features[ACTION]["shape"][0]
+                _dataset_obs_shape(dataset_meta.features), dataset_meta.features[ACTION]["shape"][0]
             )
         config.validate_features()
         self.config = config
-        self.obs_normalizer = RunningMeanStd(config.obs_dim, clip=config.obs_clip)
+        self.is_image = config.image_shape is not None
+        if self.is_image:
+            self.obs_normalizer = make_obs_normalizer(config.obs_shape)
+        else:
+            self.obs_normalizer = RunningMeanStd(config.obs_dim, clip=config.obs_clip)
         # Running statistics of the discounted reward return (used when normalize_reward).
         self.return_normalizer = RunningMeanStd((), clip=None)
 
     # --- inputs -------------------------------------------------------------------------------
     def model_input(self, obs_n: Tensor, actions: Tensor) -> Tensor:
         return obs_n if self.config.state_only else torch.cat([obs_n, actions], dim=-1)
+
+    def image_inputs(self, obs_n: Tensor, actions: Tensor) -> list[Tensor]:
+        """Inputs of an image discriminator network: [frames in [0, 1], actions] (frames only
+        with `state_only`)."""
+        frames = to_unit_frames(obs_n)
+        return [frames] if self.config.state_only else [frames, actions.to(frames.dtype)]
 
     # --- to implement -------------------------------------------------------------------------
     def logits_normalized(self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1) -> Tensor:
@@ -132,25 +174,33 @@ class AdversarialRewardModel(PreTrainedRewardModel):
         return expert_loss + agent_loss, stats
 
     def reward_normalized(self, obs_n: Tensor, actions: Tensor) -> Tensor:
-        """The policy's reward before return normalisation: log D - log(1 - D) + offset."""
-        return self.logits_normalized(obs_n, actions) + self.config.reward_offset
+        """The policy's reward before return normalisation: log D - log(1 - D) + offset, or
+        with `reward_type="gail"` -log(1 - D) + offset = softplus(logit) + offset."""
+        logits = self.logits_normalized(obs_n, actions)
+        if self.config.reward_type == "gail":
+            logits = F.softplus(logits)
+        return logits + self.config.reward_offset
 
     # --- LeRobot API (raw observations) -------------------------------------------------------
     def normalize_obs(self, obs: Tensor) -> Tensor:
+        if self.is_image:
+            return obs  # uint8 or [0, 1] frames; the image networks scale them
         return self.obs_normalizer.normalize(obs.to(torch.float32))
 
     @torch.no_grad()
     def compute_reward(self, batch: dict[str, Tensor]) -> Tensor:
-        """Reward of each (observation.state, action) pair of a LeRobot batch, shape (B,)."""
-        return self.reward_normalized(self.normalize_obs(batch[OBS_STATE]), batch[ACTION].to(torch.float32))
+        """Reward of each (observation.state or observation.image, action) pair of a LeRobot
+        batch, shape (B,)."""
+        key = self.config.obs_key
+        return self.reward_normalized(self.normalize_obs(batch[key]), batch[ACTION].to(torch.float32))
 
     def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
         """Discriminator loss on `{"expert": lerobot_batch, "agent": lerobot_batch}` (raw observations)."""
-        expert, agent = batch["expert"], batch["agent"]
+        expert, agent, key = batch["expert"], batch["agent"], self.config.obs_key
         return self.discriminator_loss_normalized(
-            self.normalize_obs(expert[OBS_STATE]),
+            self.normalize_obs(expert[key]),
             expert[ACTION].to(torch.float32),
-            self.normalize_obs(agent[OBS_STATE]),
+            self.normalize_obs(agent[key]),
             agent[ACTION].to(torch.float32),
         )
 
@@ -163,3 +213,15 @@ class AdversarialRewardModel(PreTrainedRewardModel):
     def push_model_to_hub(self, cfg, state_dict=None, dataset_meta=None, **kwargs):  # noqa: D401
         # LeRobot 0.6.1's lerobot-train passes extra arguments (upstream issue #4011).
         raise NotImplementedError("publish reward models with lerobot-drail-push")
+
+
+def _dataset_obs_shape(features: dict[str, Any]) -> tuple[int, ...]:
+    """Observation shape from LeRobot dataset features: an `observation.image` stored HWC
+    (channels last, as the image writer stores it) becomes (C, H, W)."""
+    if OBS_IMAGE in features:
+        shape = tuple(features[OBS_IMAGE]["shape"])
+        names = features[OBS_IMAGE].get("names") or []
+        if len(shape) == 3 and len(names) == 3 and names[2] in ("channel", "channels"):
+            return shape[2], shape[0], shape[1]
+        return shape
+    return (features[OBS_STATE]["shape"][0],)

@@ -25,7 +25,7 @@ import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.rewards.factory import make_reward_model
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION
 from tqdm import tqdm
 
 import lerobot_drail
@@ -37,8 +37,12 @@ from lerobot_drail.rewards.base import AdversarialRewardModel
 from lerobot_drail.rl.ppo import ppo_loss, ppo_update
 from lerobot_drail.rl.rollout import Rollout, RolloutCollector
 from lerobot_drail.tasks import TaskSpec, get_task
+from lerobot_drail.vision import observation_features, task_obs_shape
 
 logger = logging.getLogger(__name__)
+
+# Transitions per reward-model forward when relabelling pixel rollouts.
+RELABEL_CHUNK = 512
 
 
 @dataclass
@@ -88,7 +92,16 @@ def relabel_rewards(
     discounted reward return (no centring, no clipping); `running_return` carries that
     return across iterations and is updated in place.
     """
-    rewards = reward_model.reward_normalized(rollout.flat("obs"), rollout.flat("env_actions"))
+    obs, env_actions = rollout.flat("obs"), rollout.flat("env_actions")
+    if obs.dim() > 2:  # images: chunks bound the U-Net / CNN activation memory
+        rewards = torch.cat(
+            [
+                reward_model.reward_normalized(o, a)
+                for o, a in zip(obs.split(RELABEL_CHUNK), env_actions.split(RELABEL_CHUNK), strict=True)
+            ]
+        )
+    else:
+        rewards = reward_model.reward_normalized(obs, env_actions)
     rewards = rewards.view(rollout.n_steps, rollout.n_envs)
     cfg = reward_model.config
     if cfg.normalize_reward:
@@ -102,16 +115,18 @@ def relabel_rewards(
 
 
 def configure_models(cfg: TrainConfig, task: TaskSpec) -> tuple[PPOPolicy, AdversarialRewardModel]:
-    """Build the policy and reward model for the task's dims; they share one obs normaliser."""
+    """Build the policy and reward model for the task's dims; they share one obs normaliser
+    (the identity for pixel tasks, whose frames stay uint8 until they reach a network)."""
     if cfg.policy.type != "ppo":
         raise ValueError(
             f"the adversarial trainer learns a 'ppo' policy, got policy.type={cfg.policy.type!r}"
         )
     if not isinstance(cfg.reward_model, lerobot_drail.rewards.base.AdversarialRewardConfig):
         raise ValueError(f"reward_model.type={cfg.reward_model.type!r} is not an adversarial reward model")
-    cfg.policy.input_features = {OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(task.obs_dim,))}
+    obs_shape = task_obs_shape(task)
+    cfg.policy.input_features = observation_features(obs_shape)
     cfg.policy.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,))}
-    cfg.reward_model.set_dims(task.obs_dim, task.action_dim)
+    cfg.reward_model.set_dims(obs_shape, task.action_dim)
     cfg.reward_model.obs_clip = cfg.policy.obs_clip
     policy = PPOPolicy(cfg.policy)
     reward_model = make_reward_model(cfg.reward_model)
@@ -147,6 +162,7 @@ def run_evaluation(
         n_episodes=cfg.eval.n_episodes,
         seed=cfg.eval.seed,
         n_envs=cfg.eval.n_envs,
+        options=cfg.env_options,
         preprocessor=preprocessor,
         postprocessor=postprocessor,
         progress=progress,
@@ -157,6 +173,7 @@ def train(cfg: TrainConfig) -> TrainResult:
     """Train a PPO policy against an adversarial reward model; returns the final checkpoint."""
     cfg.resolve_paths()
     task = get_task(cfg.task)
+    task.check_options(cfg.env_options)
     run_dir = Path(cfg.output_dir)
     resume_from = ckpt.run_to_resume(run_dir, cfg.resume)
     torch.set_num_threads(cfg.torch_threads)
@@ -165,7 +182,7 @@ def train(cfg: TrainConfig) -> TrainResult:
     expert = load_expert(cfg, task)
     policy, reward_model = configure_models(cfg, task)
     hp = cfg.ppo
-    envs = task.make_batched_env(hp.n_envs)
+    envs = task.make_batched_env(hp.n_envs, **cfg.env_options)
     collector = RolloutCollector(envs, policy, hp.n_steps, seed=cfg.seed)
     policy_optimizer = torch.optim.Adam(
         policy.parameters(), lr=cfg.policy.optimizer_lr, eps=cfg.policy.optimizer_eps, fused=True

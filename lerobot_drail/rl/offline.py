@@ -33,6 +33,7 @@ from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
 from lerobot_drail.rl.adversarial import TrainResult, run_evaluation
 from lerobot_drail.tasks import TaskSpec, get_task
+from lerobot_drail.vision import observation_features, task_obs_shape, to_unit_frames
 
 logger = logging.getLogger(__name__)
 
@@ -40,9 +41,17 @@ OFFLINE_POLICY_TYPES = ("bc", "diffusion_mlp")
 
 
 def dataset_stats(expert: ExpertTransitions) -> dict[str, dict[str, torch.Tensor]]:
-    """LeRobot-style per-feature statistics (mean, std, min, max) of the loaded transitions."""
+    """LeRobot-style per-feature statistics (mean, std, min, max) of the loaded transitions.
+
+    Pixel observations (uint8 frames) get none: images are IDENTITY-normalised (the models
+    scale frames to [0, 1] themselves)."""
     stats = {}
-    for key, values in ((OBS_STATE, expert.obs), (ACTION, expert.actions)):
+    columns = (
+        [(ACTION, expert.actions)]
+        if expert.obs.dim() > 2
+        else [(OBS_STATE, expert.obs), (ACTION, expert.actions)]
+    )
+    for key, values in columns:
         stats[key] = {
             "mean": values.mean(0),
             "std": values.std(0, unbiased=False),
@@ -61,7 +70,7 @@ def configure_offline_policy(
             f"reward_model is null, so this is offline training, which learns one of "
             f"{', '.join(OFFLINE_POLICY_TYPES)}; got policy.type={cfg.policy.type!r}"
         )
-    cfg.policy.input_features = {OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(task.obs_dim,))}
+    cfg.policy.input_features = observation_features(task_obs_shape(task))
     cfg.policy.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,))}
     policy = get_policy_class(cfg.policy.type)(cfg.policy, dataset_stats=stats)
     preprocessor, postprocessor = make_pre_post_processors(cfg.policy, dataset_stats=stats)
@@ -74,6 +83,7 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
     if cfg.epochs is None:
         raise ValueError(f"offline training of {cfg.policy.type!r} needs --epochs (passes over the dataset)")
     task = get_task(cfg.task)
+    task.check_options(cfg.env_options)
     run_dir = Path(cfg.output_dir)
     resume_from = ckpt.run_to_resume(run_dir, cfg.resume)
     torch.set_num_threads(cfg.torch_threads)
@@ -88,10 +98,22 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
     )
     stats = dataset_stats(expert)
     policy, preprocessor, postprocessor = configure_offline_policy(cfg, task, stats)
+    obs_key = cfg.policy.obs_key
     # Normalise the whole dataset once, through the same processor that evaluation uses.
+    # Pixel frames bypass it: their VISUAL step is the identity, and LeRobot's normaliser must
+    # not see uint8 tensors; they stay uint8 and the model scales each minibatch to [0, 1].
     with torch.no_grad():
-        data = preprocessor({OBS_STATE: expert.obs, ACTION: expert.actions})
-    obs, actions = data[OBS_STATE], data[ACTION]
+        if expert.obs.dim() > 2:
+            obs = expert.obs
+            actions = torch.cat(
+                [
+                    preprocessor({obs_key: to_unit_frames(o), ACTION: a})[ACTION]
+                    for o, a in zip(obs.split(1024), expert.actions.split(1024), strict=True)
+                ]
+            )
+        else:
+            data = preprocessor({OBS_STATE: expert.obs, ACTION: expert.actions})
+            obs, actions = data[OBS_STATE], data[ACTION]
     preset = cfg.policy.get_optimizer_preset()
     optimizer = preset.build(policy.get_optim_params())
     optimizers = {"policy": optimizer}
@@ -151,7 +173,7 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
                 step = epoch * steps_per_epoch + i
                 optimizer.param_groups[0]["lr"] = preset.lr * (1.0 - step / total_steps)
                 idx = order[i * cfg.batch_size : (i + 1) * cfg.batch_size]
-                loss, info = policy.forward({OBS_STATE: obs[idx], ACTION: actions[idx]})
+                loss, info = policy.forward({obs_key: obs[idx], ACTION: actions[idx]})
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), preset.grad_clip_norm)

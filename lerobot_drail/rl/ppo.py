@@ -124,9 +124,11 @@ def ppo_update(
     batch = obs.shape[0]
     minibatch = batch // hp.n_minibatches
     params = [p for p in policy.parameters() if p.requires_grad]
+    # Pixel observations (uint8 frames) cannot join the float table: gathered per minibatch.
+    image_obs = obs.dim() > 2
     # One gather per epoch instead of six per minibatch (per-op overhead dominates here).
     columns = [
-        obs,
+        *([] if image_obs else [obs]),
         actions,
         old_log_probs[:, None],
         old_values[:, None],
@@ -137,11 +139,13 @@ def ppo_update(
     table = torch.cat(columns, dim=1)
     totals: dict[str, torch.Tensor] = {}
     for _ in range(hp.n_epochs):
-        shuffled = table[torch.randperm(batch)]
+        order = torch.randperm(batch)
+        shuffled = table[order]
         for start in range(0, batch, minibatch):
-            mb_obs, mb_actions, mb_lp, mb_v, mb_adv, mb_ret = shuffled[start : start + minibatch].split(
-                widths, dim=1
-            )
+            parts = shuffled[start : start + minibatch].split(widths, dim=1)
+            if image_obs:
+                parts = (obs[order[start : start + minibatch]], *parts)
+            mb_obs, mb_actions, mb_lp, mb_v, mb_adv, mb_ret = parts
             loss, stats = loss_fn(
                 policy, mb_obs, mb_actions, mb_lp[:, 0], mb_v[:, 0], mb_adv[:, 0], mb_ret[:, 0], hp
             )
@@ -165,7 +169,10 @@ def update_diagnostics(
     clip_range: float,
 ) -> dict[str, float]:
     """KL to the rollout policy and the fraction of clipped ratios, over the whole batch."""
-    mean, _ = policy.forward_normalized(obs)
+    if obs.dim() > 2:  # images: the CNN in chunks, to bound activation memory
+        mean = torch.cat([policy.forward_normalized(chunk)[0] for chunk in obs.split(1024)])
+    else:
+        mean, _ = policy.forward_normalized(obs)
     log_ratio = policy.log_prob(mean, actions) - old_log_probs
     ratio = log_ratio.exp()
     return {

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,8 +18,10 @@ class Rollout:
     """n_steps x n_envs transitions, preallocated once and refilled every iteration.
 
     `obs` are normalised with the running statistics of the moment they were collected (what
-    the policy saw). `actions` are the sampled Gaussian actions (for PPO's likelihood ratio),
-    `env_actions` the clipped actions the env executed (what the discriminator judges).
+    the policy saw); pixel observations are stored as the env's uint8 frames (the identity
+    normaliser), (n_steps, n_envs, C, H, W). `actions` are the sampled Gaussian actions (for
+    PPO's likelihood ratio), `env_actions` the clipped actions the env executed (what the
+    discriminator judges).
     `done` marks the last transition of an episode; `bootstrap` holds V(final observation)
     where the episode was truncated by the time limit, so returns are bootstrapped there.
     """
@@ -35,12 +38,20 @@ class Rollout:
     last_value: torch.Tensor
 
     @classmethod
-    def allocate(cls, n_steps: int, n_envs: int, obs_dim: int, action_dim: int) -> Rollout:
+    def allocate(
+        cls,
+        n_steps: int,
+        n_envs: int,
+        obs_dim: int | Sequence[int],
+        action_dim: int,
+        obs_dtype: torch.dtype = torch.float32,
+    ) -> Rollout:
         def zeros(*shape: int) -> torch.Tensor:
             return torch.zeros(*shape, dtype=torch.float32)
 
+        obs_shape = (obs_dim,) if isinstance(obs_dim, int) else tuple(obs_dim)
         return cls(
-            obs=zeros(n_steps, n_envs, obs_dim),
+            obs=torch.zeros(n_steps, n_envs, *obs_shape, dtype=obs_dtype),
             actions=zeros(n_steps, n_envs, action_dim),
             env_actions=zeros(n_steps, n_envs, action_dim),
             log_probs=zeros(n_steps, n_envs),
@@ -121,9 +132,11 @@ class RolloutCollector:
     def __init__(self, envs: BatchedEnv, policy: PPOPolicy, n_steps: int, seed: int):
         self.envs = envs
         self.policy = policy
-        obs_dim = envs.single_observation_space.shape[0]
+        obs_space = envs.single_observation_space
         action_dim = envs.single_action_space.shape[0]
-        self.rollout = Rollout.allocate(n_steps, envs.num_envs, obs_dim, action_dim)
+        # Pixel observations (uint8) are kept as uint8; vector observations are float32.
+        obs_dtype = torch.uint8 if obs_space.dtype == np.uint8 else torch.float32
+        self.rollout = Rollout.allocate(n_steps, envs.num_envs, obs_space.shape, action_dim, obs_dtype)
         self.action_low = torch.as_tensor(envs.single_action_space.low, dtype=torch.float32)
         self.action_high = torch.as_tensor(envs.single_action_space.high, dtype=torch.float32)
         self.obs = torch.from_numpy(envs.reset(seed=seed))

@@ -1,10 +1,12 @@
-"""`lerobot-drail-convert`: record a task's scripted-expert demonstrations as a LeRobotDataset.
+"""`lerobot-drail-convert`: record a task's scripted-expert demonstrations as a LeRobotDataset,
+or convert an original demonstration file (`--source=<file.pt>`) into the same kind of dataset.
 
 Examples:
 
     lerobot-drail-convert --task=maze
     lerobot-drail-convert --task=maze --coverage=0.25 --repo_id=me/maze_expert_cov25 --overwrite=true
     lerobot-drail-convert --config_path=convert.yaml --n_episodes=50
+    lerobot-drail-convert --task=maze --source=maze2d_100.pt       # -> lerobot_drail/maze_maze2d_100
 
 The dataset goes to `--root` (default `$HF_LEROBOT_HOME/<repo_id>`, i.e.
 `~/.cache/huggingface/lerobot/<repo_id>`, where `LeRobotDataset(repo_id)` and `lerobot-train
@@ -14,6 +16,8 @@ The dataset goes to `--root` (default `$HF_LEROBOT_HOME/<repo_id>`, i.e.
 # No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
 # real annotation of the wrapped function's first argument.
 import logging
+import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,18 +39,31 @@ class ConvertConfig:
     root: str | None = None
     # Successful episodes to keep; default the task's (100 for maze).
     n_episodes: int | None = None
+    # Transition budget instead of an episode count: whole episodes until it is reached, the
+    # last cut at it; default the task's (671 for car_racing, the paper's dataset size).
+    n_transitions: int | None = None
     # Episode k is reset with seed + k; the expert's noise is seeded with seed.
     seed: int = 0
     # Maze only: fraction of the 26 cells used as start/goal, in (0, 1]; default 0.5.
     coverage: float | None = None
+    # Fetch tasks only: noise level r scaling the object and goal sampling boxes; default 1.0.
+    noise: float | None = None
     # Std of the expert's Gaussian action noise; default the expert's (0.5 for maze).
     action_noise: float | None = None
     # Replace an existing dataset at root (only once the new one is complete).
     overwrite: bool = False
+    # Convert this original demonstration file (torch.save dict, see lerobot_drail.data.original)
+    # instead of recording the scripted expert.
+    source: str | None = None
 
 
 def resolve_repo_id(cfg: ConvertConfig) -> str:
-    return cfg.repo_id or f"lerobot_drail/{cfg.task}_expert"
+    if cfg.repo_id:
+        return cfg.repo_id
+    if cfg.source:
+        stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(cfg.source).stem).strip("._-") or "original"
+        return f"lerobot_drail/{cfg.task}_{stem}"
+    return f"lerobot_drail/{cfg.task}_expert"
 
 
 def resolve_root(cfg: ConvertConfig) -> Path:
@@ -65,13 +82,31 @@ def load_task(name: str) -> TaskSpec:
 
 def validate(cfg: ConvertConfig, task: TaskSpec) -> None:
     """Raises ValueError for option values that cannot work; nothing is written before this."""
+    if cfg.source is not None:
+        given = [
+            f"--{k}"
+            for k in ("n_episodes", "n_transitions", "coverage", "noise", "action_noise")
+            if getattr(cfg, k, None) is not None
+        ]
+        if given:
+            raise ValueError(f"{', '.join(given)} apply to recording the scripted expert, not to --source")
+        return
     if cfg.n_episodes is not None and cfg.n_episodes <= 0:
         raise ValueError(f"--n_episodes must be positive, got {cfg.n_episodes}")
+    if cfg.n_transitions is not None and cfg.n_transitions <= 0:
+        raise ValueError(f"--n_transitions must be positive, got {cfg.n_transitions}")
+    if cfg.n_episodes is not None and cfg.n_transitions is not None:
+        raise ValueError("give either --n_episodes or --n_transitions, not both")
     if cfg.coverage is not None:
         if "coverage" not in task.record_options:
             raise ValueError(f"--coverage applies to the maze task only, not to {task.name}")
         if not 0 < cfg.coverage <= 1:
             raise ValueError(f"--coverage must be in (0, 1], got {cfg.coverage}")
+    if cfg.noise is not None:
+        if "noise" not in task.record_options:
+            raise ValueError(f"--noise applies to the fetch tasks only, not to {task.name}")
+        if not cfg.noise > 0:
+            raise ValueError(f"--noise must be positive, got {cfg.noise}")
     if cfg.action_noise is not None and cfg.action_noise < 0:
         raise ValueError(f"--action_noise must be >= 0, got {cfg.action_noise}")
     if task.make_expert is None:
@@ -88,7 +123,11 @@ def convert(cfg: ConvertConfig) -> None:
     repo_id, root = resolve_repo_id(cfg), resolve_root(cfg)
     if root.exists() and not cfg.overwrite:
         raise FileExistsError(f"{root} already exists; pass --overwrite=true to replace it")
+    if cfg.source is not None:
+        return _convert_source(cfg, task, repo_id, root)
     options = {} if cfg.coverage is None else {"coverage": cfg.coverage}
+    if cfg.noise is not None:
+        options["noise"] = cfg.noise
     expert_kwargs = {} if cfg.action_noise is None else {"action_noise": cfg.action_noise}
     # LeRobot logs a long warning at import when torchcodec cannot load; it only matters for videos.
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
@@ -99,6 +138,7 @@ def convert(cfg: ConvertConfig) -> None:
             root,
             repo_id,
             n_episodes=cfg.n_episodes,
+            n_transitions=cfg.n_transitions,
             seed=cfg.seed,
             options=options,
             expert_kwargs=expert_kwargs,
@@ -107,15 +147,53 @@ def convert(cfg: ConvertConfig) -> None:
     except ExpertFailedError as e:
         raise CommandError(str(e)) from e
     opts = ", ".join(f"{k}={v}" for k, v in summary.options.items()) or "defaults"
+    success = (
+        f"  expert success rate: {summary.expert_success_rate:.3f} ({summary.attempts} attempts)\n"
+        if task.success_metric
+        else "  (the task has no success: every episode is kept)\n"
+    )
     print(
         f"wrote {summary.root}\n"
         f"  repo_id: {summary.repo_id}  ({opts}, seed {summary.seed})\n"
         f"  episodes: {summary.n_episodes}  frames: {summary.n_frames}\n"
-        f"  expert success rate: {summary.expert_success_rate:.3f} ({summary.attempts} attempts)\n"
+        f"{success}"
         f"load it with:\n"
         f"  from lerobot_drail.data.load import load_expert_transitions\n"
-        f"  data = load_expert_transitions({str(summary.root)!r})\n"
+        f"  data = load_expert_transitions({str(summary.root)!r}"
+        f"{'' if task.success_metric else ', trim_at_success=False'})\n"
         f"  # or: LeRobotDataset({summary.repo_id!r}, root={str(summary.root)!r})"
+    )
+
+
+def _convert_source(cfg: ConvertConfig, task: TaskSpec, repo_id: str, root: Path) -> None:
+    from lerobot_drail.data.original import convert_original
+
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    logging.getLogger("lerobot_drail.data.original").setLevel(logging.ERROR)  # warned below
+    print(f"converting {cfg.source} ({task.name}) into {root} ...", flush=True)
+    demos = convert_original(cfg.source, task, root, repo_id, overwrite=cfg.overwrite)
+    if demos.n_dropped:
+        print(
+            f"warning: dropped the {demos.n_dropped} transition(s) after the last done of {cfg.source} "
+            "(an unfinished episode)",
+            file=sys.stderr,
+        )
+    n_episodes = int(demos.done.sum())
+    success = (
+        f"{int(sum(ep.success.any() for ep in demos.episodes()))} episodes reach ep_found_goal"
+        if demos.has_success
+        else "no ep_found_goal in the file: next.success is false everywhere"
+    )
+    print(
+        f"wrote {root}\n"
+        f"  repo_id: {repo_id}  (from {demos.path.name}, sha256 {demos.sha256[:12]}..., {demos.source_dtype})\n"
+        f"  episodes: {n_episodes}  frames: {len(demos)}"
+        + (f"  (dropped {demos.n_dropped} after the last done)" if demos.n_dropped else "")
+        + f"\n  {success}\n"
+        f"load it with:\n"
+        f"  from lerobot_drail.data.load import load_expert_transitions\n"
+        f"  data = load_expert_transitions({str(root)!r}, trim_at_success=False)\n"
+        f"  # or: LeRobotDataset({repo_id!r}, root={str(root)!r})"
     )
 
 

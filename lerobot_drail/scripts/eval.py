@@ -100,15 +100,6 @@ def validate(cfg: EvalCommandConfig) -> None:
         raise ValueError(f"--n_videos must be >= 0, got {cfg.n_videos}")
 
 
-def check_options(task, options: dict[str, Any]) -> None:
-    unknown = sorted(set(options) - set(task.train_options) - set(task.record_options))
-    if unknown:
-        known = sorted(set(task.train_options) | set(task.record_options)) or ["(none)"]
-        raise ValueError(
-            f"unknown option(s) {', '.join(unknown)} for task {task.name}; known: {', '.join(known)}"
-        )
-
-
 def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
     """Writes `path` via a temp file in the same folder + rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -139,7 +130,7 @@ def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
     ckpt = resolve_checkpoint(folder)
     trained_task = recorded_task(ckpt.pretrained_dir)
     task = resolve_task(cfg.task, trained_task, cfg.policy.path)
-    check_options(task, cfg.options)
+    task.check_options(cfg.options)
     if cfg.output_dir and Path(cfg.output_dir).exists() and not Path(cfg.output_dir).is_dir():
         raise NotADirectoryError(f"--output_dir={cfg.output_dir} exists and is not a folder")
 

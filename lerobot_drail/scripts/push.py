@@ -1,14 +1,20 @@
-"""`lerobot-drail-push`: publish an evaluated checkpoint with a model card.
+"""`lerobot-drail-push`: publish an evaluated checkpoint with a model card, or a dataset with
+its dataset card.
 
 Examples:
 
     lerobot-drail-push --checkpoint=outputs/train/maze_drail/checkpoints/last --repo_id=me/maze_drail
     lerobot-drail-push --checkpoint=... --repo_id=me/maze_drail --hub=hf --private=true
+    lerobot-drail-push --dataset=outputs/datasets/maze_expert --repo_id=me/maze_expert
+    lerobot-drail-push --dataset=outputs/datasets/maze_expert --repo_id=me/maze_expert --hub=hf
 
-The repo gets the policy files at its root, `reward_model/`, `eval_info.json` and a README.md
-whose `model-index` carries the success rate. `--hub=local` (default) writes
-`<hub_dir>/<repo_id>/` (default `$LEROBOT_DRAIL_HUB` or `~/.cache/lerobot_drail/hub`);
-`--hub=hf` uploads to the Hugging Face Hub. Run `lerobot-drail-eval` on the checkpoint first.
+A model repo gets the policy files at its root, `reward_model/`, `eval_info.json` and a README.md
+whose `model-index` carries the success rate (run `lerobot-drail-eval` on the checkpoint first).
+A dataset repo is the LeRobotDataset folder with the card it was written with (README.md, from
+`datasets_cards/`). `--hub=local` (default) writes `<hub_dir>/<repo_id>/` for models and
+`<hub_dir>/datasets/<repo_id>/` for datasets (default hub `$LEROBOT_DRAIL_HUB` or
+`~/.cache/lerobot_drail/hub`); `--hub=hf` uploads to the Hugging Face Hub (datasets through
+LeRobot's `LeRobotDataset.push_to_hub`).
 """
 
 # No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
@@ -26,8 +32,10 @@ from lerobot_drail.scripts._cli import CommandError, cli_entry
 class PushCommandConfig:
     """Options of `lerobot-drail-push`."""
 
-    # Run folder or `<run>/checkpoints/<step|last>[/pretrained_model]` (required).
+    # Run folder or `<run>/checkpoints/<step|last>[/pretrained_model]` (a model; or --dataset).
     checkpoint: str = ""
+    # LeRobotDataset folder, or a repo id in $HF_LEROBOT_HOME, to publish as a dataset repo.
+    dataset: str | None = None
     # Target repo, `user/name` (required).
     repo_id: str = ""
     # eval_info.json to publish; default <run>/checkpoints/<step>/eval_info.json (written by lerobot-drail-eval).
@@ -72,8 +80,10 @@ def push(cfg: PushCommandConfig) -> str:
     )
     from lerobot_drail.tasks import UnknownTaskError, get_task
 
+    if cfg.dataset is not None:
+        return push_dataset(cfg)
     if not cfg.checkpoint:
-        raise ValueError("--checkpoint is required")
+        raise ValueError("--checkpoint is required (or --dataset to publish a dataset)")
     if not cfg.repo_id:
         raise ValueError("--repo_id is required (user/name)")
     if cfg.hub not in HUBS:
@@ -119,6 +129,51 @@ def push(cfg: PushCommandConfig) -> str:
         lines += [
             f"  lerobot-drail-eval --policy.path={cfg.repo_id}",
             f"  MUJOCO_GL=egl lerobot-eval --policy.path={cfg.repo_id} --env.type={env_type} --policy.device=cpu",
+        ]
+    print("\n".join(lines))
+    return location
+
+
+def push_dataset(cfg: PushCommandConfig) -> str:
+    """Publishes the dataset `cfg.dataset` and prints where it went and how to load it."""
+    import logging
+
+    from lerobot_drail.hub import HUBS, HubError, local_hub_dir, publish_dataset, validate_repo_id
+
+    if cfg.checkpoint:
+        raise ValueError("give either --checkpoint (a model) or --dataset (a dataset), not both")
+    if cfg.eval_info is not None:
+        raise ValueError("--eval_info applies to checkpoints, not to --dataset")
+    if not cfg.dataset:
+        raise ValueError("--dataset must name a dataset folder")
+    if not cfg.repo_id:
+        raise ValueError("--repo_id is required (user/name)")
+    if cfg.hub not in HUBS:
+        raise ValueError(f"unknown hub {cfg.hub!r}; use --hub=local or --hub=hf")
+    validate_repo_id(cfg.repo_id)
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    try:
+        location = publish_dataset(
+            cfg.dataset, cfg.repo_id, hub=cfg.hub, hub_dir=cfg.hub_dir, private=cfg.private
+        )
+    except HubError as e:
+        raise CommandError(str(e)) from e
+    where = "local hub" if cfg.hub == "local" else "Hugging Face Hub"
+    lines = [f"published dataset {cfg.dataset} as {cfg.repo_id} on the {where}: {location}", "load it with:"]
+    if cfg.hub == "local":
+        lines += [
+            "  from lerobot.datasets.lerobot_dataset import LeRobotDataset; "
+            f"ds = LeRobotDataset({cfg.repo_id!r}, root={location!r})",
+            "  from lerobot_drail.data.load import load_expert_transitions; "
+            f"data = load_expert_transitions({location!r})",
+            f"  lerobot-drail-train ... --dataset.root={location} --dataset.repo_id={cfg.repo_id}",
+        ]
+        if cfg.hub_dir is not None:
+            lines.append(f"  (local hub: {local_hub_dir(cfg.hub_dir)})")
+    else:
+        lines += [
+            "  from lerobot.datasets.lerobot_dataset import LeRobotDataset; "
+            f"ds = LeRobotDataset({cfg.repo_id!r})",
         ]
     print("\n".join(lines))
     return location

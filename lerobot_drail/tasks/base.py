@@ -1,5 +1,5 @@
-"""Task environments: a flat-vector gymnasium env with a horizon, success flag and task text,
-and a synchronous batched runner over several of them."""
+"""Task environments: a gymnasium env with a horizon, success flag and task text (flat float32
+vector or uint8 image observations), and a synchronous batched runner over several of them."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ import numpy as np
 class TaskEnv(gym.Env):
     """Base of every task env.
 
-    Observations are flat float32 vectors; `info["is_success"]` is set on every step; the
+    Observations are arrays of the observation space's shape and dtype: flat float32 vectors,
+    or uint8 images for pixel tasks; `info["is_success"]` is set on every step; the
     episode is truncated after `horizon` steps; actions are clipped to the action space.
     `task` / `task_description` are attributes because LeRobot's evaluator reads them.
     Subclasses implement `_reset_sim`, `_step_sim` and, for exact resumption, `_sim_state` /
@@ -50,7 +51,7 @@ class TaskEnv(gym.Env):
         super().reset(seed=seed)
         self.elapsed_steps = 0
         obs = self._reset_sim(options)
-        return obs.astype(np.float32), {"is_success": False}
+        return obs.astype(self.observation_space.dtype), {"is_success": False}
 
     def step(self, action):
         action = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
@@ -58,7 +59,7 @@ class TaskEnv(gym.Env):
         self.elapsed_steps += 1
         truncated = (not terminated) and self.elapsed_steps >= self.horizon
         return (
-            obs.astype(np.float32),
+            obs.astype(self.observation_space.dtype),
             float(reward),
             bool(terminated),
             bool(truncated),
@@ -106,6 +107,7 @@ class BatchedEnv:
 
     A thin, allocation-light replacement for gymnasium's SyncVectorEnv (no per-step info
     dictionaries), with `get_state`/`set_state` so training can resume mid-episode.
+    Observations are stacked as `[num_envs, *obs_shape]` in the observation space's dtype.
     """
 
     def __init__(self, envs: list[TaskEnv]):
@@ -115,8 +117,8 @@ class BatchedEnv:
         self.num_envs = len(envs)
         self.single_observation_space = envs[0].observation_space
         self.single_action_space = envs[0].action_space
-        obs_dim = self.single_observation_space.shape[0]
-        self._obs = np.zeros((self.num_envs, obs_dim), dtype=np.float32)
+        space = self.single_observation_space
+        self._obs = np.zeros((self.num_envs, *space.shape), dtype=space.dtype)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         for i, env in enumerate(self.envs):
@@ -147,7 +149,7 @@ class BatchedEnv:
             raise ValueError(f"saved state has {len(state['envs'])} envs, this runner has {self.num_envs}")
         for env, env_state in zip(self.envs, state["envs"], strict=True):
             env.set_state(env_state)
-        self._obs[:] = np.asarray(state["obs"], dtype=np.float32)
+        self._obs[:] = np.asarray(state["obs"], dtype=self._obs.dtype)
         return self._obs.copy()
 
     def close(self) -> None:

@@ -4,7 +4,8 @@ For each `TaskSpec`, importing this module registers
 
 * the gym id `task.gym_id`, whose env is `task.make_env(render_mode, **task.train_options)` wrapped
   so observations are `{"agent_pos": float32 (obs_dim,)}` (the key LeRobot maps to
-  `observation.state`), and
+  `observation.state`), or for pixel tasks `{"pixels": uint8 (H, W, C)}` (channel-last, which
+  LeRobot's `preprocess_observation` turns into `observation.image`, float (C, H, W) in [0, 1]), and
 * a LeRobot `EnvConfig` subclass registered as `task.env_type`, so that
   `lerobot-eval --env.type=<env_type>` (and `lerobot-train --env.type=...`) work.
 
@@ -21,12 +22,13 @@ import gymnasium as gym
 import numpy as np
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 
 from lerobot_drail.tasks.base import TaskEnv
 from lerobot_drail.tasks.registry import TaskSpec, get_task, task_names
 
 STATE_KEY = "agent_pos"
+PIXELS_KEY = "pixels"
 # Passed by lerobot-eval in `reset(options=...)`; it is not a task option.
 _LEROBOT_RESET_KEYS = ("lerobot_new_rollout",)
 
@@ -58,11 +60,30 @@ class AgentPosObservation(gym.ObservationWrapper):
         return {STATE_KEY: np.asarray(observation, dtype=np.float32)}
 
 
+class PixelsObservation(AgentPosObservation):
+    """Wraps a pixel `TaskEnv` (uint8 (C, H, W) observations) so its observation becomes
+    `{"pixels": uint8 (H, W, C)}`, the channel-last layout LeRobot's evaluator expects."""
+
+    def __init__(self, env: TaskEnv):
+        gym.ObservationWrapper.__init__(self, env)
+        c, h, w = env.observation_space.shape
+        self.observation_space = gym.spaces.Dict(
+            {PIXELS_KEY: gym.spaces.Box(0, 255, shape=(h, w, c), dtype=np.uint8)}
+        )
+        self.task = env.task
+        self.task_description = env.task_description
+        self.horizon = env.horizon
+        self._max_episode_steps = env._max_episode_steps
+
+    def observation(self, observation: np.ndarray) -> dict[str, np.ndarray]:
+        return {PIXELS_KEY: np.ascontiguousarray(np.moveaxis(observation, 0, -1))}
+
+
 def make_lerobot_env(task_name: str, render_mode: str | None = "rgb_array", **options: Any) -> gym.Env:
     """Gym entry point: the task env with `train_options` (overridden by `options`), dict obs."""
     task = get_task(task_name)
     env = task.make_env(render_mode=render_mode, **{**task.train_options, **options})
-    return AgentPosObservation(env)
+    return PixelsObservation(env) if task.is_image else AgentPosObservation(env)
 
 
 @dataclass
@@ -101,11 +122,19 @@ class DrailEnvConfig(EnvConfig):
 
 
 def env_features(task: TaskSpec) -> dict[str, PolicyFeature]:
-    """Raw env features of a task, in LeRobot's `EnvConfig.features` format."""
-    return {
-        ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,)),
-        STATE_KEY: PolicyFeature(type=FeatureType.STATE, shape=(task.obs_dim,)),
-    }
+    """Raw env features of a task, in LeRobot's `EnvConfig.features` format (images HWC)."""
+    action = PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,))
+    if task.is_image:
+        c, h, w = task.image_shape
+        return {ACTION: action, PIXELS_KEY: PolicyFeature(type=FeatureType.VISUAL, shape=(h, w, c))}
+    return {ACTION: action, STATE_KEY: PolicyFeature(type=FeatureType.STATE, shape=(task.obs_dim,))}
+
+
+def env_features_map(task: TaskSpec) -> dict[str, str]:
+    """Raw env keys -> LeRobot policy keys (`EnvConfig.features_map`)."""
+    return (
+        {ACTION: ACTION, PIXELS_KEY: OBS_IMAGE} if task.is_image else {ACTION: ACTION, STATE_KEY: OBS_STATE}
+    )
 
 
 def _class_name(task: TaskSpec) -> str:
@@ -121,7 +150,7 @@ def make_env_config_class(task: TaskSpec) -> type[DrailEnvConfig]:
         (
             "features_map",
             dict[str, str],
-            field(default_factory=lambda: {ACTION: ACTION, STATE_KEY: OBS_STATE}),
+            field(default_factory=lambda: env_features_map(task)),
         ),
     ]
     cls = make_dataclass(

@@ -47,7 +47,16 @@ class TaskSpec:
     record_options: dict[str, Any] = field(default_factory=dict)
     train_options: dict[str, Any] = field(default_factory=dict)
     default_episodes: int = 100
+    # A default transition budget instead of an episode count (the last episode is cut at it).
+    default_transitions: int | None = None
     dataset_card: str | None = None  # file name in datasets_cards/
+    # Pixel tasks: observations are uint8 arrays of this (channels, height, width) shape and
+    # `obs_names` names the channels (e.g. the stacked frames); None for vector observations.
+    image_shape: tuple[int, int, int] | None = None
+
+    @property
+    def is_image(self) -> bool:
+        return self.image_shape is not None
 
     @property
     def obs_dim(self) -> int:
@@ -56,6 +65,16 @@ class TaskSpec:
     @property
     def action_dim(self) -> int:
         return len(self.action_names)
+
+    def check_options(self, options: dict[str, Any]) -> None:
+        """Raise ValueError for option names the task does not have (levels such as `noise`)."""
+        known = set(self.train_options) | set(self.record_options)
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise ValueError(
+                f"unknown option(s) {', '.join(unknown)} for task {self.name}; "
+                f"known: {', '.join(sorted(known)) or '(none)'}"
+            )
 
     def make_batched_env(self, num_envs: int, **options: Any) -> BatchedEnv:
         opts = {**self.train_options, **options}

@@ -10,10 +10,12 @@ from torch import Tensor
 
 from lerobot_drail.nn import mlp
 from lerobot_drail.policies.bc.configuration_bc import BCConfig
+from lerobot_drail.vision import ConvMLP
 
 
 class BCPolicy(PreTrainedPolicy):
-    """a = MLP(s) on states already normalised by the preprocessor; deterministic."""
+    """a = MLP(s) on states already normalised by the preprocessor, or a = MLP(CNN(frames)) on
+    `observation.image` (uint8 or [0, 1] frames); deterministic."""
 
     config_class = BCConfig
     name = "bc"
@@ -22,9 +24,15 @@ class BCPolicy(PreTrainedPolicy):
         super().__init__(config)
         config.validate_features()
         self.config = config
-        obs_dim = config.input_features[OBS_STATE].shape[0]
         action_dim = config.output_features[ACTION].shape[0]
-        self.net = mlp(obs_dim, config.hidden_dims, action_dim, activation=config.activation)
+        image_shape = config.image_shape
+        if image_shape is None:
+            obs_dim = config.input_features[OBS_STATE].shape[0]
+            self.net = mlp(obs_dim, config.hidden_dims, action_dim, activation=config.activation)
+        else:
+            self.net = ConvMLP(
+                image_shape, 0, config.hidden_dims, action_dim, config.activation, config.cnn_feature_dim
+            )
 
     def get_optim_params(self):
         return self.parameters()
@@ -34,13 +42,15 @@ class BCPolicy(PreTrainedPolicy):
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict[str, float]]:
         """MSE between predicted and expert actions: a scalar, or (B,) with reduction="none"."""
-        per_sample = F.mse_loss(self.net(batch[OBS_STATE]), batch[ACTION], reduction="none").mean(-1)
+        per_sample = F.mse_loss(self.net(batch[self.config.obs_key]), batch[ACTION], reduction="none").mean(
+            -1
+        )
         mse = per_sample.mean()
         return (per_sample if reduction == "none" else mse), {"mse": mse.item()}
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        return self.net(batch[OBS_STATE])
+        return self.net(batch[self.config.obs_key])
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

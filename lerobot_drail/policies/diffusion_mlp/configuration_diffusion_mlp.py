@@ -20,6 +20,8 @@ class DiffusionMLPConfig(StatePolicyConfig):
     `lerobot_drail.diffusion.ddpm_sample`). `clip_sample`: the predicted clean action is
     clamped to +-clip_sample at every step (None disables; Maze actions lie in [-1, 1]).
     Normalisation: STATE MEAN_STD from the dataset stats, ACTION IDENTITY. Defaults are Maze's.
+    `unet_channels`: image inputs only, the channels of the U-Net down-path encoder whose
+    flattened output is the condition (GroupNorm with 4 groups, 2 ResNet layers per level).
     """
 
     hidden_dims: list[int] = field(default_factory=lambda: [256, 256, 256])
@@ -27,6 +29,7 @@ class DiffusionMLPConfig(StatePolicyConfig):
     sampling_steps: int | None = None
     clip_sample: float | None = 1.0
     optimizer_lr: float = 2e-4
+    unet_channels: list[int] = field(default_factory=lambda: [4, 8, 16])
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -17,11 +17,14 @@ from torch import Tensor
 
 from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP, ddpm_sample, denoising_loss
 from lerobot_drail.policies.diffusion_mlp.configuration_diffusion_mlp import DiffusionMLPConfig
+from lerobot_drail.vision import UNetEncoder
 
 
 class DiffusionMLPPolicy(PreTrainedPolicy):
     """Actions are sampled from p(a | s) by ancestral DDPM sampling (stochastic); states arrive
-    normalised by the preprocessor, actions are raw."""
+    normalised by the preprocessor, actions are raw. With an `observation.image` input the
+    condition is the flattened output of `vision.UNetEncoder` (the U-Net's down path, trained
+    end to end with the denoising loss), computed once per `select_action`."""
 
     config_class = DiffusionMLPConfig
     name = "diffusion_mlp"
@@ -30,10 +33,21 @@ class DiffusionMLPPolicy(PreTrainedPolicy):
         super().__init__(config)
         config.validate_features()
         self.config = config
-        obs_dim = config.input_features[OBS_STATE].shape[0]
         action_dim = config.output_features[ACTION].shape[0]
+        image_shape = config.image_shape
+        self.encoder: UNetEncoder | None = None
+        if image_shape is None:
+            obs_dim = config.input_features[OBS_STATE].shape[0]
+        else:
+            self.encoder = UNetEncoder(image_shape, config.unet_channels)
+            obs_dim = self.encoder.feature_dim
         self.schedule = DiffusionSchedule(config.num_diffusion_steps)
         self.denoiser = TimeEmbeddedMLP(action_dim, obs_dim, config.hidden_dims, config.num_diffusion_steps)
+
+    def condition(self, batch: dict[str, Tensor]) -> Tensor:
+        """The denoiser's condition: the (normalised) state, or the image features."""
+        obs = batch[self.config.obs_key]
+        return obs if self.encoder is None else self.encoder(obs)
 
     def get_optim_params(self):
         return self.parameters()
@@ -48,7 +62,7 @@ class DiffusionMLPPolicy(PreTrainedPolicy):
         t = self.schedule.antithetic_timesteps(n - n % 2, actions.device)
         if n % 2:
             t = torch.cat([t, torch.randint(0, self.schedule.num_steps, (1,), device=actions.device)])
-        per_sample = denoising_loss(self.denoiser, self.schedule, actions, batch[OBS_STATE], t=t)
+        per_sample = denoising_loss(self.denoiser, self.schedule, actions, self.condition(batch), t=t)
         loss = per_sample.mean()
         return (per_sample if reduction == "none" else loss), {"eps_mse": loss.item()}
 
@@ -57,7 +71,7 @@ class DiffusionMLPPolicy(PreTrainedPolicy):
         return ddpm_sample(
             self.denoiser,
             self.schedule,
-            batch[OBS_STATE],
+            self.condition(batch),
             sampling_steps=self.config.sampling_steps,
             clip_denoised=self.config.clip_sample,
         )

@@ -9,8 +9,9 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import nn
 
-from lerobot_drail.nn import ACTIVATIONS, RunningMeanStd
+from lerobot_drail.nn import ACTIVATIONS, RunningMeanStd, make_obs_normalizer
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
+from lerobot_drail.vision import CNNEncoder, orthogonal_conv_init_
 
 LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 
@@ -46,7 +47,9 @@ class PPOPolicy(PreTrainedPolicy):
     """Diagonal Gaussian policy with a state-independent log-std and a separate value trunk.
 
     All public methods take raw (unnormalised) observations, except the `*_normalized`
-    helpers used inside the training loop.
+    helpers used inside the training loop. With an `observation.image` input, one
+    `vision.CNNEncoder` (orthogonal init) feeds both MLP trunks and the observation
+    normaliser is the identity (frames stay uint8 until the encoder scales them to [0, 1]).
     """
 
     config_class = PPOConfig
@@ -56,9 +59,18 @@ class PPOPolicy(PreTrainedPolicy):
         super().__init__(config)
         config.validate_features()
         self.config = config
-        obs_dim = config.input_features[OBS_STATE].shape[0]
         action_dim = config.output_features[ACTION].shape[0]
-        self.obs_normalizer = RunningMeanStd(obs_dim, clip=config.obs_clip)
+        image_shape = config.image_shape
+        self.encoder: CNNEncoder | None = None
+        if image_shape is None:
+            obs_dim = config.input_features[OBS_STATE].shape[0]
+            self.obs_normalizer = RunningMeanStd(obs_dim, clip=config.obs_clip)
+        else:
+            # Actor and critic share the CNN (the usual pixel PPO); their MLPs stay separate.
+            self.obs_normalizer = make_obs_normalizer(image_shape)
+            self.encoder = CNNEncoder(image_shape, config.cnn_feature_dim)
+            orthogonal_conv_init_(self.encoder)
+            obs_dim = config.cnn_feature_dim
         self.trunks = TwinMLP(obs_dim, config.hidden_dims, config.activation)
         self.action_head = nn.Linear(config.hidden_dims[-1], action_dim)
         self.value_head = nn.Linear(config.hidden_dims[-1], 1)
@@ -70,7 +82,9 @@ class PPOPolicy(PreTrainedPolicy):
 
     # --- training-loop API (normalised observations) ---------------------------------------
     def forward_normalized(self, obs_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(action mean, value) for normalised observations."""
+        """(action mean, value) for normalised observations (uint8 or [0, 1] frames for images)."""
+        if self.encoder is not None:
+            obs_n = self.encoder(obs_n)
         actor_h, critic_h = self.trunks(obs_n)
         return self.action_head(actor_h), self.value_head(critic_h).squeeze(-1)
 
@@ -102,8 +116,10 @@ class PPOPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
-        obs = batch[OBS_STATE]
-        obs_n = self.obs_normalizer.normalize(obs.to(torch.float32))
+        obs = batch[self.config.obs_key]
+        if self.encoder is None:
+            obs = obs.to(torch.float32)
+        obs_n = self.obs_normalizer.normalize(obs)
         mean, _ = self.forward_normalized(obs_n)
         if self.config.stochastic_eval:
             return mean + torch.randn_like(mean) * torch.exp(self.log_std)

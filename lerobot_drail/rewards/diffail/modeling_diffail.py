@@ -8,6 +8,7 @@ from torch import Tensor
 from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP, denoising_loss
 from lerobot_drail.rewards.base import AdversarialRewardModel
 from lerobot_drail.rewards.diffail.configuration_diffail import DiffAILConfig
+from lerobot_drail.vision import UNetDenoiser, stack_action_channels
 
 
 def exp_neg_logit(loss: Tensor, min_loss: float = 1e-6) -> Tensor:
@@ -19,7 +20,8 @@ def exp_neg_logit(loss: Tensor, min_loss: float = 1e-6) -> Tensor:
 class DiffAILRewardModel(AdversarialRewardModel):
     """D = exp(-L_diff(s, a)): low denoising loss means "looks like the expert". The loss is
     BCE on that D (the expert term is exactly L_diff) and the reward log D - log(1 - D), as in
-    DRAIL; one timestep (antithetic) and one noise draw per sample, fresh on every call."""
+    DRAIL; one timestep (antithetic) and one noise draw per sample, fresh on every call.
+    Images: DRAIL's U-Net over frames + action channels, without the class embedding."""
 
     config_class = DiffAILConfig
     name = "diffail"
@@ -27,7 +29,13 @@ class DiffAILRewardModel(AdversarialRewardModel):
     def __init__(self, config: DiffAILConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config, dataset_stats=dataset_stats, dataset_meta=dataset_meta, **kwargs)
         self.schedule = DiffusionSchedule(config.num_diffusion_steps)
-        self.denoiser = TimeEmbeddedMLP(config.input_dim, 0, config.hidden_dims, config.num_diffusion_steps)
+        if self.is_image:
+            in_channels = config.image_shape[0] + (0 if config.state_only else config.action_dim)
+            self.denoiser = UNetDenoiser(in_channels, config.unet_channels, num_classes=None)
+        else:
+            self.denoiser = TimeEmbeddedMLP(
+                config.input_dim, 0, config.hidden_dims, config.num_diffusion_steps
+            )
 
     def diffusion_losses(self, x0: Tensor, n_evaluations: int = 1) -> Tensor:
         """Per-sample L_diff, (B,); each of the `n_evaluations` equal blocks draws its own
@@ -42,5 +50,9 @@ class DiffAILRewardModel(AdversarialRewardModel):
             # Antithetic timesteps need even blocks: evaluate one padded block instead.
             pad = torch.cat([obs_n, obs_n[-1:]]), torch.cat([actions, actions[-1:]])
             return self.logits_normalized(*pad)[:n]
-        losses = self.diffusion_losses(self.model_input(obs_n, actions), n_evaluations)
+        if self.is_image:
+            x0 = stack_action_channels(obs_n, None if self.config.state_only else actions)
+        else:
+            x0 = self.model_input(obs_n, actions)
+        losses = self.diffusion_losses(x0, n_evaluations)
         return exp_neg_logit(losses, self.config.min_loss)

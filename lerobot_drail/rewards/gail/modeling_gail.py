@@ -8,13 +8,18 @@ from torch import Tensor
 from lerobot_drail.nn import mlp
 from lerobot_drail.rewards.base import AdversarialRewardModel
 from lerobot_drail.rewards.gail.configuration_gail import GAILConfig, GAILGPConfig
+from lerobot_drail.vision import ConvMLP
 
 
 class GAILRewardModel(AdversarialRewardModel):
     """f(x) = tanh MLP(x), x = concat(s, a) (s only with `state_only`), is the logit of D.
 
     Loss: BCE-with-logits (expert 1, agent 0) plus, with `gradient_penalty` > 0, that weight
-    times `gradient_penalty_loss`. Reward: the logit log D - log(1 - D) (+ offset).
+    times `gradient_penalty_loss`. Reward: the logit log D - log(1 - D) (+ offset), or
+    -log(1 - D) with `reward_type="gail"`.
+
+    Images: f = MLP(concat(CNN(frames), a)), the policy's CNN trunk with a 1-unit head
+    (`vision.ConvMLP`); the penalty's gradient is over the interpolated frames and action.
     """
 
     config_class = GAILConfig
@@ -22,10 +27,31 @@ class GAILRewardModel(AdversarialRewardModel):
 
     def __init__(self, config: GAILConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config, dataset_stats=dataset_stats, dataset_meta=dataset_meta, **kwargs)
-        self.net = mlp(config.input_dim, config.hidden_dims, 1, activation="tanh")
+        if self.is_image:
+            extra = 0 if config.state_only else config.action_dim
+            self.net = ConvMLP(
+                config.image_shape, extra, config.hidden_dims, 1, "tanh", config.cnn_feature_dim
+            )
+        else:
+            self.net = mlp(config.input_dim, config.hidden_dims, 1, activation="tanh")
 
     def logits_normalized(self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1) -> Tensor:
+        if self.is_image:
+            return self.net(*self.image_inputs(obs_n, actions)).squeeze(-1)
         return self.net(self.model_input(obs_n, actions)).squeeze(-1)
+
+    def image_gradient_penalty_loss(self, expert: list[Tensor], agent: list[Tensor]) -> Tensor:
+        """`gradient_penalty_loss` for image inputs: every input (frames, action) is
+        interpolated with the same u per pair; the norm is over all of them together."""
+        n = min(expert[0].shape[0], agent[0].shape[0])
+        u = torch.rand(n, device=expert[0].device, dtype=expert[0].dtype)
+        xs = []
+        for e, a in zip(expert, agent, strict=True):
+            w = u.view(-1, *([1] * (e.dim() - 1)))
+            xs.append((w * e[:n] + (1 - w) * a[:n]).detach().requires_grad_(True))
+        grads = torch.autograd.grad(self.net(*xs).sum(), xs, create_graph=True)
+        norm = torch.stack([g.flatten(1).square().sum(1) for g in grads]).sum(0).sqrt()
+        return (norm - 1).square().mean()
 
     def gradient_penalty_loss(self, expert_x: Tensor, agent_x: Tensor) -> Tensor:
         """mean over pairs of (||grad_x f(x)|| - 1)^2 at x = u x_E + (1 - u) x_pi, u ~ U(0, 1) per pair.
@@ -48,10 +74,15 @@ class GAILRewardModel(AdversarialRewardModel):
         loss, stats = super().discriminator_loss_normalized(
             expert_obs, expert_actions, agent_obs, agent_actions
         )
-        if self.config.gradient_penalty > 0:
+        if self.config.gradient_penalty > 0 and self.is_image:
+            penalty = self.image_gradient_penalty_loss(
+                self.image_inputs(expert_obs, expert_actions), self.image_inputs(agent_obs, agent_actions)
+            )
+        elif self.config.gradient_penalty > 0:
             penalty = self.gradient_penalty_loss(
                 self.model_input(expert_obs, expert_actions), self.model_input(agent_obs, agent_actions)
             )
+        if self.config.gradient_penalty > 0:
             loss = loss + self.config.gradient_penalty * penalty
             stats["grad_penalty"] = penalty.item()
             stats["disc_loss"] = loss.item()

@@ -28,3 +28,5 @@ class WAILConfig(AdversarialRewardConfig):
             raise ValueError("wail: hidden_dims must list at least one layer width")
         if self.epsilon < 0:
             raise ValueError(f"wail: epsilon must be >= 0, got {self.epsilon}")
+        if self.reward_type != "airl":
+            raise ValueError("wail: the reward is the critic value D; reward_type does not apply")

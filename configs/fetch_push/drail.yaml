@@ -1,0 +1,37 @@
+# DRAIL on FetchPush with the paper's hyperparameters (appendix tables; method-facts sections 1, 3).
+# Expert data at noise level 1.00 (lerobot-drail-convert --task=fetch_push); training and
+# evaluation at the task's train_options (noise 1.50, the main results).
+task: fetch_push
+total_env_steps: 5000000
+seed: 1
+policy:
+  type: ppo
+  hidden_dims: [256, 256]
+  optimizer_lr: 0.0001      # eta_pi, decayed linearly to 0
+  optimizer_eps: 1.0e-12
+  grad_clip_norm: 0.5       # PPO gradient-norm clip
+reward_model:
+  type: drail
+  # The table's "5 layers, hidden 1024" is 3 effective hidden layers of 1024 (method-facts section 1).
+  hidden_dims: [1024, 1024, 1024]
+  label_dim: 10
+  learning_rate: 0.001      # eta_phi, constant
+  batch_size: 128
+  normalize_reward: true    # FetchPush divides the reward by the running return std
+  reward_offset: 0.0
+ppo:
+  n_envs: 32
+  n_steps: 128
+  n_epochs: 10
+  n_minibatches: 32
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  value_coef: 0.5
+  entropy_coef: 0.001
+eval:
+  n_episodes: 100
+  n_envs: 10
+  seed: 1000
+  every_env_steps: 500000
+save_every_env_steps: 500000

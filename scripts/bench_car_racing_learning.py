@@ -1,0 +1,182 @@
+"""Learning curves on CarRacing (judged by the return): report runs of `lerobot-drail-train`
+with same-protocol baselines.
+
+Reads the periodic and final evaluations (`eval_avg_sum_reward`) of each run's metrics.jsonl,
+x = env steps (adversarial runs) or epochs (offline runs), and evaluates with the run's own
+evaluation settings (`eval.n_episodes`, `eval.seed`, `eval.n_envs`): the untrained policy of
+the config (same seed, same architecture) and a uniform random-action policy. Writes
+`<out>.{md,json,png}`.
+
+    lerobot-drail-train --config_path=configs/car_racing/drail.yaml --total_env_steps=81920 \
+        --eval.every_env_steps=16384 --eval.n_episodes=10 --output_dir=outputs/bench/car_racing_drail/seed1
+    python scripts/bench_car_racing_learning.py --run outputs/bench/car_racing_drail/seed1 \
+        --out results/car_racing_drail_learning --title "DRAIL on CarRacing"
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shlex
+import sys
+from pathlib import Path
+
+import torch
+
+
+class UniformRandomPolicy:
+    """Actions uniform on the task's action box (steer [-1, 1], gas and brake [0, 1])."""
+
+    def __init__(self, low: torch.Tensor, high: torch.Tensor):
+        self.low, self.high = low, high
+
+    def reset(self) -> None:
+        pass
+
+    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        n = next(iter(v for v in batch.values() if isinstance(v, torch.Tensor))).shape[0]
+        return self.low + (self.high - self.low) * torch.rand(n, self.low.shape[0])
+
+
+def curve(metrics: Path, key: str) -> list[dict]:
+    points = []
+    for line in metrics.read_text().splitlines():
+        record = json.loads(line)
+        if "eval_avg_sum_reward" in record:
+            points.append(
+                {
+                    key: record[key],
+                    "return": record["eval_avg_sum_reward"],
+                    "n_episodes": record["eval_n_episodes"],
+                    "wall_time_s": record.get("wall_time_s"),
+                    "final": bool(record.get("final", False)),
+                }
+            )
+    return points
+
+
+def baselines(config_path: str, overrides: list[str]) -> dict[str, float]:
+    """Average return of the config's untrained policy and of uniform random actions, with the
+    config's evaluation settings."""
+    import draccus
+    import numpy as np
+
+    import lerobot_drail  # noqa: F401
+    from lerobot_drail.configs import TrainConfig
+    from lerobot_drail.rl.adversarial import configure_models, run_evaluation
+    from lerobot_drail.rl.offline import configure_offline_policy
+    from lerobot_drail.tasks import get_task
+
+    torch.set_num_threads(1)
+    cfg = draccus.parse(TrainConfig, config_path=config_path, args=overrides)
+    task = get_task(cfg.task)
+    torch.manual_seed(cfg.seed)
+    if cfg.reward_model is not None:
+        policy, _ = configure_models(cfg, task)
+        pre = post = None
+    else:
+        stats = {"action": {k: torch.zeros(task.action_dim) for k in ("mean", "min", "max")}}
+        stats["action"]["std"] = torch.ones(task.action_dim)
+        policy, pre, post = configure_offline_policy(cfg, task, stats)
+    untrained = run_evaluation(policy, task, cfg, pre, post)["overall"]["avg_sum_reward"]
+    space = task.make_env().action_space
+    uniform = UniformRandomPolicy(
+        torch.as_tensor(space.low, dtype=torch.float32), torch.as_tensor(space.high, dtype=torch.float32)
+    )
+    random_return = run_evaluation(uniform, task, cfg)["overall"]["avg_sum_reward"]
+    return {"untrained": float(untrained), "uniform_random": float(np.float64(random_return))}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--title", required=True)
+    ap.add_argument("--note", default="")
+    ap.add_argument("--config", help="config of the baselines (default: the run's train_config.json)")
+    ap.add_argument("--baselines", help="JSON cache of the baselines: read if present, else written")
+    ap.add_argument("--baselines_only", action="store_true", help="only compute (and cache) the baselines")
+    ap.add_argument(
+        "overrides", nargs="*", help="config overrides for the baselines, e.g. --eval.n_episodes=10"
+    )
+    args = ap.parse_args()
+    run, out = Path(args.run), Path(args.out)
+    cache = Path(args.baselines) if args.baselines else None
+    if cache is not None and cache.is_file():
+        base = json.loads(cache.read_text())
+    else:
+        config = args.config or str(run / "checkpoints" / "last" / "pretrained_model" / "train_config.json")
+        base = baselines(config, args.overrides)
+        if cache is not None:
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            cache.write_text(json.dumps(base, indent=2))
+    if args.baselines_only:
+        print(base)
+        return
+    summary = json.loads(
+        (run / "checkpoints" / "last" / "pretrained_model" / "training_summary.json").read_text()
+    )
+    offline = summary.get("env_steps", 0) == 0 and "epochs" in summary
+    key = "epoch" if offline else "env_steps"
+    points = curve(run / "metrics.jsonl", key)
+    machine = (
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}"
+    )
+    data = {
+        "title": args.title,
+        "command": "python " + shlex.join(sys.argv),
+        "train_command": summary.get("command"),
+        "machine": machine,
+        "x": key,
+        "points": points,
+        "baselines": base,
+        "note": args.note,
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(data, indent=2))
+    n_eps = points[-1]["n_episodes"] if points else "?"
+    lines = [
+        f"# {args.title}",
+        "",
+        f"Training: `{summary.get('command')}`",
+        "",
+        f"Report: `{data['command']}`",
+        "",
+        f"Machine: {machine}, 1 torch thread, shared with other jobs. Each point: the average return "
+        f"of {n_eps} evaluation episodes (stochastic policy for PPO, env seeds 1000 + i), one seed.",
+        "",
+        f"| {key.replace('_', ' ')} | return | wall time (s) |",
+        "|---:|---:|---:|",
+        f"| untrained policy (same protocol) | {base['untrained']:.1f} | |",
+        f"| uniform random actions (same protocol) | {base['uniform_random']:.1f} | |",
+    ]
+    for p in points:
+        wall = "" if p["wall_time_s"] is None else f"{p['wall_time_s']:.0f}"
+        lines.append(f"| {p[key]:,}{' (final)' if p['final'] else ''} | {p['return']:.1f} | {wall} |")
+    if args.note:
+        lines += ["", args.note]
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot([p[key] for p in points], [p["return"] for p in points], "o-", color="k", label="trained")
+    ax.axhline(base["untrained"], color="tab:orange", ls="--", label="untrained")
+    ax.axhline(base["uniform_random"], color="tab:blue", ls=":", label="uniform random")
+    ax.set_xlabel(key.replace("_", " "))
+    ax.set_ylabel("return")
+    ax.set_title(args.title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out.with_suffix(".png"), dpi=120)
+    print(f"wrote {out.with_suffix('.md')}, {out.with_suffix('.json')}, {out.with_suffix('.png')}")
+
+
+if __name__ == "__main__":
+    main()
