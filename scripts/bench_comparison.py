@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import platform
+import shlex
 import statistics
 import sys
 from functools import partial
@@ -97,7 +98,7 @@ def report(args: argparse.Namespace, command: str) -> None:
 
     def cell(values: list[float]) -> str:
         if not values:
-            return "not run"
+            return "none finished"
         mean, std = mean_std(values)
         partial_note = "" if len(values) == len(args.seeds) else f" ({len(values)}/{len(args.seeds)} seeds)"
         return f"{mean:.1f} +- {std:.1f}{partial_note}"
@@ -206,7 +207,7 @@ def main() -> None:
     ap.add_argument("extra", nargs="*", help="extra lerobot-drail-train overrides for every run")
     args = ap.parse_args()
     args.out = args.out or f"results/{args.task}_comparison"
-    command = "python " + " ".join(sys.argv)
+    command = "python " + shlex.join(sys.argv)
     if not args.report_only:
         jobs = {}
         # Seed-major order, so every method gets a first seed before any gets a third; the
