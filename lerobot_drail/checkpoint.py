@@ -189,6 +189,7 @@ def summary_base(cfg: Any, task_name: str, n_episodes: int, n_transitions: int) 
         "method": cfg.method,
         "policy_type": cfg.policy.type,
         "seed": cfg.seed,
+        "env_options": dict(cfg.env_options),
         "dataset": {
             "repo_id": cfg.dataset.repo_id,
             "root": str(cfg.dataset.root),

@@ -201,3 +201,31 @@ def test_compiled_ppo_loss_matches_eager():
     eager, _ = ppo_loss(policy, *args, hp)
     compiled, _ = torch.compile(ppo_loss, dynamic=False)(policy, *args, hp)
     assert compiled.item() == pytest.approx(eager.item(), rel=1e-5, abs=1e-6)
+
+
+def test_env_options_reach_training_summary_and_evaluation(maze_dataset, tmp_path, capsys):
+    from lerobot_drail.scripts import eval as eval_cmd
+
+    run = tmp_path / "run"
+    cfg = tiny_config(maze_dataset, run, total_env_steps=8 * 32, env_options="{coverage: 0.5}")
+    train(cfg)
+    last = run / "checkpoints" / "last"
+    summary = json.loads((last / "pretrained_model" / "training_summary.json").read_text())
+    assert summary["env_options"] == {"coverage": 0.5}
+
+    out_dir = tmp_path / "eval"
+    eval_cmd.main([f"--policy.path={last}", "--n_episodes=2", "--n_envs=2", f"--output_dir={out_dir}"])
+    assert "options {'coverage': 0.5}" in capsys.readouterr().out
+    settings = json.loads((out_dir / "eval_info.json").read_text())["eval_settings"]
+    assert settings["options"] == {"coverage": 0.5}
+    eval_cmd.main(
+        [
+            f"--policy.path={last}",
+            "--n_episodes=2",
+            "--n_envs=2",
+            f"--output_dir={out_dir}",
+            "--options={coverage: 1.0}",
+        ]
+    )
+    settings = json.loads((out_dir / "eval_info.json").read_text())["eval_settings"]
+    assert settings["options"] == {"coverage": 1.0}

@@ -58,7 +58,8 @@ class EvalCommandConfig:
     n_envs: int = 10
     # Episode i uses env seed `seed + i`.
     seed: int = 1000
-    # Task option overrides, e.g. --options='{coverage: 0.5}' (default: the task's train options).
+    # Task option overrides, e.g. --options='{coverage: 0.5}', on top of the options the checkpoint
+    # was trained with (`env_options` of its training summary), on top of the task's train options.
     options: dict[str, Any] = field(default_factory=dict)
     # Default outputs/eval/<date>/<time>_<task>_<policy type>.
     output_dir: str | None = None
@@ -144,9 +145,12 @@ def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
     out = Path(cfg.output_dir) if cfg.output_dir else default_output_dir(task.name, policy_type)
 
     summary = read_training_summary(ckpt.pretrained_dir)
+    options = {**(summary.get("env_options") or {}), **cfg.options}
+    task.check_options(options)
+    levels = f", options {options}" if options else ""
     print(
         f"evaluating {cfg.policy.path} ({policy_type}) on {task.name} ({task.gym_id}): "
-        f"{cfg.n_episodes} episodes, seeds {cfg.seed}..{cfg.seed + cfg.n_episodes - 1}, {cfg.n_envs} envs",
+        f"{cfg.n_episodes} episodes, seeds {cfg.seed}..{cfg.seed + cfg.n_episodes - 1}, {cfg.n_envs} envs{levels}",
         flush=True,
     )
     info = evaluate_policy(
@@ -155,7 +159,7 @@ def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
         n_episodes=cfg.n_episodes,
         seed=cfg.seed,
         n_envs=cfg.n_envs,
-        options=cfg.options,
+        options=options,
         preprocessor=pre,
         postprocessor=post,
         video_dir=out / "videos" if cfg.n_videos else None,
