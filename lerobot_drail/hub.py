@@ -18,7 +18,7 @@ import re
 import shutil
 import tempfile
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -393,6 +393,21 @@ def _check_eval_matches(summary: dict[str, Any], eval_info: dict[str, Any] | Non
         )
 
 
+def _publish_folder(target: Path, fill: Callable[[Path], None]) -> None:
+    """Replace `target` atomically by a folder that `fill` writes (nothing changes on failure)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes it private
+    try:
+        fill(staging)
+        _replace_dir(staging, target)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
+
+
 def _replace_dir(new: Path, target: Path) -> None:
     """Moves the complete folder `new` to `target`, replacing an existing one."""
     if not target.exists():
@@ -433,17 +448,7 @@ def publish_checkpoint(
     if hub == "local":
         target = local_repo_dir(repo_id, hub_dir)
         card = render_model_card(repo_id, summary, eval_info, load_ref=repo_id, local_folder=target)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes it private
-        try:
-            _stage_repo(ckpt, staging, eval_info, card)
-            _replace_dir(staging, target)
-        finally:
-            if staging.exists():
-                shutil.rmtree(staging, ignore_errors=True)
+        _publish_folder(target, lambda staging: _stage_repo(ckpt, staging, eval_info, card))
         return str(target)
 
     card = render_model_card(repo_id, summary, eval_info)
@@ -557,18 +562,12 @@ def publish_dataset(
 
     if hub == "local":
         target = local_dataset_dir(repo_id, hub_dir)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes it private
-        try:
+
+        def fill(staging: Path) -> None:
             _copy_tree_files(root, staging)
             (staging / "README.md").write_text(card)
-            _replace_dir(staging, target)
-        finally:
-            if staging.exists():
-                shutil.rmtree(staging, ignore_errors=True)
+
+        _publish_folder(target, fill)
         return str(target)
     return _push_dataset_to_hf(root, repo_id, card, private)
 

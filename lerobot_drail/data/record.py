@@ -191,16 +191,9 @@ def write_episodes_dataset(
     _check_destination(root, overwrite)
 
     def write(tmp: Path) -> None:
-        dataset = _create_dataset(tmp, task, repo_id)
-        try:
-            with _quiet_datasets():
-                for episode in episodes:
-                    _add_episode(dataset, task, episode)
-        except BaseException:
-            with suppress(Exception):
-                dataset.finalize()
-            raise
-        dataset.finalize()
+        with _new_dataset(tmp, task, repo_id) as dataset:
+            for episode in episodes:
+                _add_episode(dataset, task, episode)
         (tmp / "README.md").write_text(card)
 
     _write_atomically(root, write)
@@ -245,7 +238,6 @@ def _record_into(
     n_transitions: int | None = None,
 ) -> tuple[list[Episode], int]:
     """Writes the dataset into `tmp`; returns the kept episodes and the number of attempts."""
-    dataset = _create_dataset(tmp, task, repo_id)
     kept: list[Episode] = []
     max_attempts = 2 * n_episodes
     attempts = 0
@@ -254,34 +246,45 @@ def _record_into(
     def done() -> bool:
         return len(kept) >= n_episodes if n_transitions is None else frames >= n_transitions
 
+    with _new_dataset(tmp, task, repo_id) as dataset:
+        while not done():
+            if n_transitions is not None and attempts - len(kept) > max(n_episodes, len(kept)):
+                raise ExpertFailedError(
+                    f"the {task.name} expert succeeded in only {len(kept)} of {attempts} episodes "
+                    f"(fewer than half); cannot collect {n_transitions} transitions"
+                )
+            if n_transitions is None and len(kept) + (max_attempts - attempts) < n_episodes:
+                raise ExpertFailedError(
+                    f"the {task.name} expert succeeded in only {len(kept)} of {attempts} episodes "
+                    f"(fewer than half); cannot collect {n_episodes} successful demonstrations "
+                    f"within {max_attempts} attempts"
+                )
+            episode = _rollout(task, env, expert, seed + attempts)
+            attempts += 1
+            # Tasks without a success flag (e.g. Sine) keep every episode.
+            if task.success_metric and not episode.success[-1]:
+                continue
+            if n_transitions is not None and frames + len(episode) > n_transitions:
+                episode = episode.head(n_transitions - frames)
+            frames += len(episode)
+            kept.append(episode)
+            # Only kept episodes reach the writer, so no episode buffer is ever discarded.
+            _add_episode(dataset, task, episode)
+    return kept, attempts
+
+
+@contextmanager
+def _new_dataset(tmp: Path, task: TaskSpec, repo_id: str) -> Iterator[Any]:
+    """A new LeRobotDataset at `tmp` for writing episodes, finalized on every exit.
+
+    On failure the parquet writers are closed before the caller deletes the folder: otherwise
+    a later garbage-collected finalize() would recreate files inside it.
+    """
+    dataset = _create_dataset(tmp, task, repo_id)
     try:
         with _quiet_datasets():
-            while not done():
-                if n_transitions is not None and attempts - len(kept) > max(n_episodes, len(kept)):
-                    raise ExpertFailedError(
-                        f"the {task.name} expert succeeded in only {len(kept)} of {attempts} episodes "
-                        f"(fewer than half); cannot collect {n_transitions} transitions"
-                    )
-                if n_transitions is None and len(kept) + (max_attempts - attempts) < n_episodes:
-                    raise ExpertFailedError(
-                        f"the {task.name} expert succeeded in only {len(kept)} of {attempts} episodes "
-                        f"(fewer than half); cannot collect {n_episodes} successful demonstrations "
-                        f"within {max_attempts} attempts"
-                    )
-                episode = _rollout(task, env, expert, seed + attempts)
-                attempts += 1
-                # Tasks without a success flag (e.g. Sine) keep every episode.
-                if task.success_metric and not episode.success[-1]:
-                    continue
-                if n_transitions is not None and frames + len(episode) > n_transitions:
-                    episode = episode.head(n_transitions - frames)
-                frames += len(episode)
-                kept.append(episode)
-                # Only kept episodes reach the writer, so no episode buffer is ever discarded.
-                _add_episode(dataset, task, episode)
+            yield dataset
     except BaseException:
-        # Close the parquet writers before the caller deletes the folder: otherwise a later
-        # garbage-collected finalize() would recreate files inside it.
         with suppress(Exception):
             dataset.finalize()
         raise
@@ -290,7 +293,6 @@ def _record_into(
         from lerobot_drail.data.images import remove_empty_image_dirs
 
         remove_empty_image_dirs(tmp)
-    return kept, attempts
 
 
 def _create_dataset(tmp: Path, task: TaskSpec, repo_id: str) -> Any:

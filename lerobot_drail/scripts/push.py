@@ -66,17 +66,26 @@ def load_eval_info(cfg: PushCommandConfig, default_path: Path) -> tuple[dict, Pa
     return info, path
 
 
+def check_destination(cfg: PushCommandConfig) -> None:
+    """`--repo_id` and `--hub`, checked before anything is read or written."""
+    from lerobot_drail.hub import HUBS, validate_repo_id
+
+    if not cfg.repo_id:
+        raise ValueError("--repo_id is required (user/name)")
+    if cfg.hub not in HUBS:
+        raise ValueError(f"unknown hub {cfg.hub!r}; use --hub=local or --hub=hf")
+    validate_repo_id(cfg.repo_id)
+
+
 @parser.wrap()
 def push(cfg: PushCommandConfig) -> str:
     """Publishes the checkpoint described by `cfg` and prints where it went."""
     from lerobot_drail.hub import (
-        HUBS,
         HubError,
         local_hub_dir,
         publish_checkpoint,
         recorded_task,
         resolve_checkpoint,
-        validate_repo_id,
     )
     from lerobot_drail.tasks import UnknownTaskError, get_task
 
@@ -84,11 +93,7 @@ def push(cfg: PushCommandConfig) -> str:
         return push_dataset(cfg)
     if not cfg.checkpoint:
         raise ValueError("--checkpoint is required (or --dataset to publish a dataset)")
-    if not cfg.repo_id:
-        raise ValueError("--repo_id is required (user/name)")
-    if cfg.hub not in HUBS:
-        raise ValueError(f"unknown hub {cfg.hub!r}; use --hub=local or --hub=hf")
-    validate_repo_id(cfg.repo_id)
+    check_destination(cfg)
     ckpt = resolve_checkpoint(cfg.checkpoint)
     info, info_path = load_eval_info(cfg, ckpt.eval_info_path)
     try:
@@ -138,7 +143,7 @@ def push_dataset(cfg: PushCommandConfig) -> str:
     """Publishes the dataset `cfg.dataset` and prints where it went and how to load it."""
     import logging
 
-    from lerobot_drail.hub import HUBS, HubError, local_hub_dir, publish_dataset, validate_repo_id
+    from lerobot_drail.hub import HubError, local_hub_dir, publish_dataset
 
     if cfg.checkpoint:
         raise ValueError("give either --checkpoint (a model) or --dataset (a dataset), not both")
@@ -146,11 +151,7 @@ def push_dataset(cfg: PushCommandConfig) -> str:
         raise ValueError("--eval_info applies to checkpoints, not to --dataset")
     if not cfg.dataset:
         raise ValueError("--dataset must name a dataset folder")
-    if not cfg.repo_id:
-        raise ValueError("--repo_id is required (user/name)")
-    if cfg.hub not in HUBS:
-        raise ValueError(f"unknown hub {cfg.hub!r}; use --hub=local or --hub=hf")
-    validate_repo_id(cfg.repo_id)
+    check_destination(cfg)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     try:
         location = publish_dataset(
