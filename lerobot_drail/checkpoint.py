@@ -180,8 +180,11 @@ class MetricsLog:
         self.file.close()
 
 
-def summary_base(cfg: Any, task_name: str, n_episodes: int, n_transitions: int) -> dict[str, Any]:
-    """The fields of `training_summary.json` that do not change during a run."""
+def summary_base(
+    cfg: Any, task_name: str, n_episodes: int | None, n_transitions: int | None
+) -> dict[str, Any]:
+    """The fields of `training_summary.json` that do not change during a run (`dataset` is
+    None for RL on the env reward, which uses no demonstrations)."""
     import lerobot_drail
 
     return {
@@ -190,7 +193,9 @@ def summary_base(cfg: Any, task_name: str, n_episodes: int, n_transitions: int) 
         "policy_type": cfg.policy.type,
         "seed": cfg.seed,
         "env_options": dict(cfg.env_options),
-        "dataset": {
+        "dataset": None
+        if n_episodes is None
+        else {
             "repo_id": cfg.dataset.repo_id,
             "root": str(cfg.dataset.root),
             "n_episodes": n_episodes,

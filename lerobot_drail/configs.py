@@ -48,14 +48,15 @@ class EvalSettings:
 @dataclass
 class TrainConfig:
     """`lerobot-drail-train`: adversarial imitation (reward_model set) with PPO as the learner,
-    or offline training of a bc / diffusion_mlp policy from the dataset alone (`reward_model: null`)."""
+    offline training of a bc / diffusion_mlp policy from the dataset alone (`reward_model: null`),
+    or PPO on the task's own reward (`reward_model: null` with `policy.type: ppo`)."""
 
     task: str = "maze"
     dataset: DatasetSettings = field(default_factory=DatasetSettings)
     policy: PreTrainedConfig = field(default_factory=PPOConfig)
     reward_model: RewardModelConfig | None = field(
         default_factory=DrailConfig
-    )  # None: offline (bc, diffusion_mlp)
+    )  # None: offline (bc, diffusion_mlp), or RL on the env reward (ppo)
     ppo: PPOHyperparameters = field(default_factory=PPOHyperparameters)
     eval: EvalSettings = field(default_factory=EvalSettings)
     # Task options for training and evaluation, overriding the task's `train_options`,

@@ -431,6 +431,14 @@ def _eval_info(
     }
 
 
+def headline(summary: dict[str, Any] | None, success_metric: bool) -> str:
+    """Short text of an `overall_summary` for progress bars: the success rate, or the average
+    return for tasks judged by return."""
+    if summary is None:
+        return "-"
+    return f"{summary['pc_success']:.1f}%" if success_metric else f"{summary['avg_sum_reward']:.1f}"
+
+
 def overall_summary(eval_info: dict[str, Any]) -> dict[str, Any]:
     """The headline numbers of an eval_info dict (what the trainers log)."""
     overall = eval_info["overall"]

@@ -1,9 +1,12 @@
-"""Throughput benchmark: DRAIL + PPO training env steps/s on a task against the raw step rate
-of the same batched env with random actions, measured in the same run (interleaved rounds,
-medians), plus gymnasium's SyncVectorEnv over the same envs for reference.
+"""Throughput benchmark: training env steps/s (an adversarial method + PPO, or PPO on the env
+reward for a config with `reward_model: null`) against the raw step rate of the same batched env
+with random actions, measured in the same run (interleaved rounds, medians), plus gymnasium's
+SyncVectorEnv over the same envs for reference.
 
     python scripts/bench_throughput.py --task maze --config configs/maze/drail.yaml --rounds 3 \
         --out results/throughput_maze
+    python scripts/bench_throughput.py --task walker --config configs/walker/expert_ppo.yaml \
+        --rounds 3 --iterations 4 --out results/throughput_walker_ppo -- --compile=true
 """
 
 from __future__ import annotations
@@ -24,7 +27,14 @@ import torch
 
 import lerobot_drail  # noqa: F401
 from lerobot_drail.configs import TrainConfig
-from lerobot_drail.rl.adversarial import configure_models, load_expert, relabel_rewards, update_discriminator
+from lerobot_drail.nn import RunningMeanStd
+from lerobot_drail.rl.adversarial import (
+    configure_models,
+    env_rewards,
+    load_expert,
+    relabel_rewards,
+    update_discriminator,
+)
 from lerobot_drail.rl.ppo import ppo_loss, ppo_update
 from lerobot_drail.rl.rollout import RolloutCollector
 from lerobot_drail.tasks import get_task
@@ -58,15 +68,16 @@ def main() -> None:
     hp = cfg.ppo
     rng = np.random.default_rng(0)
 
-    expert = load_expert(cfg, task)
+    expert = load_expert(cfg, task) if cfg.reward_model is not None else None
     policy, reward_model = configure_models(cfg, task)
     envs = task.make_batched_env(hp.n_envs)
     collector = RolloutCollector(envs, policy, hp.n_steps, seed=0)
     policy_opt = torch.optim.Adam(
         policy.parameters(), lr=cfg.policy.optimizer_lr, eps=cfg.policy.optimizer_eps, fused=True
     )
-    disc_opt = reward_model.make_optimizer()
+    disc_opt = reward_model.make_optimizer() if reward_model is not None else None
     running_return = torch.zeros(hp.n_envs)
+    env_return_normalizer = RunningMeanStd((), clip=None)
     raw_envs = task.make_batched_env(hp.n_envs)
     raw_envs.reset(seed=1)
     sync = gym.vector.SyncVectorEnv(
@@ -84,11 +95,19 @@ def main() -> None:
             t0 = time.perf_counter()
             rollout = collector.collect()
             t1 = time.perf_counter()
-            update_discriminator(
-                reward_model, disc_opt, policy.obs_normalizer.normalize(expert.obs), expert.actions, rollout
-            )
-            t2 = time.perf_counter()
-            relabel_rewards(reward_model, rollout, running_return)
+            if reward_model is None:
+                t2 = time.perf_counter()
+                env_rewards(rollout, hp, running_return, env_return_normalizer)
+            else:
+                update_discriminator(
+                    reward_model,
+                    disc_opt,
+                    policy.obs_normalizer.normalize(expert.obs),
+                    expert.actions,
+                    rollout,
+                )
+                t2 = time.perf_counter()
+                relabel_rewards(reward_model, rollout, running_return)
             t3 = time.perf_counter()
             ppo_update(policy, policy_opt, rollout, hp, loss_fn)
             t4 = time.perf_counter()

@@ -173,8 +173,8 @@ def test_record_round_trip(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--task=maze", "--noise=1.5"], "--noise applies to the fetch tasks only, not to maze"),
-        (["--task=fetch_push", "--noise=0"], "--noise must be positive, got 0"),
+        (["--task=maze", "--noise=1.5"], "--noise applies to the tasks with a noise level"),
+        (["--task=fetch_push", "--noise=0"], "noise must be positive, got 0"),
         (["--task=fetch_push", "--coverage=0.5"], "--coverage applies to the maze task only"),
     ],
 )

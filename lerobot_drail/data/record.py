@@ -261,8 +261,7 @@ def _record_into(
                 )
             episode = _rollout(task, env, expert, seed + attempts)
             attempts += 1
-            # Tasks without a success flag (e.g. Sine) keep every episode.
-            if task.success_metric and not episode.success[-1]:
+            if not keeps_episode(task, episode):
                 continue
             if n_transitions is not None and frames + len(episode) > n_transitions:
                 episode = episode.head(n_transitions - frames)
@@ -342,6 +341,17 @@ def _quiet_datasets() -> Iterator[None]:
     finally:
         if enabled:
             datasets.enable_progress_bars()
+
+
+def keeps_episode(task: TaskSpec, episode: Episode) -> bool:
+    """Whether a recorded episode is a demonstration: it reached the goal, or for return-judged
+    tasks with `demo_min_return` it lasted the full horizon above that return; tasks with
+    neither (e.g. Sine) keep every episode."""
+    if task.success_metric:
+        return bool(episode.success[-1])
+    if task.demo_min_return is not None:
+        return len(episode) == task.horizon and float(episode.rewards.sum()) > task.demo_min_return
+    return True
 
 
 def _rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> Episode:
@@ -515,6 +525,7 @@ def _static_card_values(
         "coverage_cells": ", ".join(f"({i}, {j})" for i, j in cells) if cells is not None else "n/a",
         "n_coverage_cells": len(cells) if cells is not None else "n/a",
         "action_noise": action_noise if action_noise is not None else "n/a",
+        "expert_summary": getattr(expert, "summary", "n/a"),
         "command": " ".join(command),
         "lerobot_version": version("lerobot"),
         "codebase_version": CODEBASE_VERSION,

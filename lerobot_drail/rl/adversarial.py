@@ -1,6 +1,9 @@
-"""The adversarial imitation loop: rollout -> discriminator update -> batched relabel -> PPO.
+"""The online loop: rollout -> discriminator update -> batched relabel -> PPO.
 
-One iteration (method-facts sections 1, 3, 5):
+With a reward model this is adversarial imitation; with `reward_model: null` (and
+`policy.type: ppo`) it is plain PPO on the task's own reward, which trains the RL experts.
+
+One adversarial iteration (method-facts sections 1, 3, 5):
 1. collect n_envs x n_steps transitions with the current policy (observations normalised with
    the running statistics, which the rollout updates);
 2. update the discriminator for one pass over the rollout's agent data in minibatches of
@@ -9,7 +12,8 @@ One iteration (method-facts sections 1, 3, 5):
 3. recompute every reward of the rollout with the updated discriminator in one batched pass
    (plus the optional offset and return-std normalisation);
 4. PPO update on those rewards, with the learning rate decayed linearly to zero.
-The environment reward is never used for learning, only reported.
+The environment reward is then never used for learning, only reported. Without a reward
+model, steps 2-3 become `env_rewards` (the env reward, scaled by the return std).
 """
 
 from __future__ import annotations
@@ -32,9 +36,11 @@ import lerobot_drail
 from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
+from lerobot_drail.evaluation import headline
+from lerobot_drail.nn import RunningMeanStd
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.rewards.base import AdversarialRewardModel
-from lerobot_drail.rl.ppo import ppo_loss, ppo_update
+from lerobot_drail.rl.ppo import PPOHyperparameters, ppo_loss, ppo_update, scale_by_return_std
 from lerobot_drail.rl.rollout import Rollout, RolloutCollector
 from lerobot_drail.tasks import TaskSpec, get_task
 from lerobot_drail.vision import observation_features, task_obs_shape
@@ -105,27 +111,42 @@ def relabel_rewards(
     rewards = rewards.view(rollout.n_steps, rollout.n_envs)
     cfg = reward_model.config
     if cfg.normalize_reward:
-        normalizer = reward_model.return_normalizer
-        for t in range(rollout.n_steps):
-            running_return.mul_(cfg.reward_gamma).add_(rewards[t])
-            normalizer.update(running_return)
-            rewards[t] = normalizer.scale(rewards[t])
-            running_return.mul_(1.0 - rollout.done[t])
+        rewards = scale_by_return_std(
+            rewards, rollout.done, running_return, reward_model.return_normalizer, cfg.reward_gamma
+        )
     rollout.rewards.copy_(rewards)
 
 
-def configure_models(cfg: TrainConfig, task: TaskSpec) -> tuple[PPOPolicy, AdversarialRewardModel]:
-    """Build the policy and reward model for the task's dims; they share one obs normaliser
-    (the identity for pixel tasks, whose frames stay uint8 until they reach a network)."""
+@torch.no_grad()
+def env_rewards(
+    rollout: Rollout,
+    hp: PPOHyperparameters,
+    running_return: torch.Tensor,
+    return_normalizer: RunningMeanStd,
+) -> None:
+    """RL on the task's own reward: `rollout.rewards` = the env rewards, optionally scaled by
+    the running std of the discounted return and clipped (`ppo.normalize_env_reward`)."""
+    rewards = rollout.env_rewards
+    if hp.normalize_env_reward:
+        rewards = scale_by_return_std(rewards, rollout.done, running_return, return_normalizer, hp.gamma)
+        if hp.env_reward_clip is not None:
+            rewards = rewards.clamp(-hp.env_reward_clip, hp.env_reward_clip)
+    rollout.rewards.copy_(rewards)
+
+
+def configure_models(cfg: TrainConfig, task: TaskSpec) -> tuple[PPOPolicy, AdversarialRewardModel | None]:
+    """Build the policy and reward model (None for RL on the env reward) for the task's dims;
+    they share one obs normaliser (the identity for pixel tasks, whose frames stay uint8 until
+    they reach a network)."""
     if cfg.policy.type != "ppo":
-        raise ValueError(
-            f"the adversarial trainer learns a 'ppo' policy, got policy.type={cfg.policy.type!r}"
-        )
-    if not isinstance(cfg.reward_model, lerobot_drail.rewards.base.AdversarialRewardConfig):
-        raise ValueError(f"reward_model.type={cfg.reward_model.type!r} is not an adversarial reward model")
+        raise ValueError(f"the online trainer learns a 'ppo' policy, got policy.type={cfg.policy.type!r}")
     obs_shape = task_obs_shape(task)
     cfg.policy.input_features = observation_features(obs_shape)
     cfg.policy.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,))}
+    if cfg.reward_model is None:
+        return PPOPolicy(cfg.policy), None
+    if not isinstance(cfg.reward_model, lerobot_drail.rewards.base.AdversarialRewardConfig):
+        raise ValueError(f"reward_model.type={cfg.reward_model.type!r} is not an adversarial reward model")
     cfg.reward_model.set_dims(obs_shape, task.action_dim)
     cfg.reward_model.obs_clip = cfg.policy.obs_clip
     policy = PPOPolicy(cfg.policy)
@@ -170,7 +191,8 @@ def run_evaluation(
 
 
 def train(cfg: TrainConfig) -> TrainResult:
-    """Train a PPO policy against an adversarial reward model; returns the final checkpoint."""
+    """Train a PPO policy against an adversarial reward model, or on the env reward when
+    `cfg.reward_model` is None; returns the final checkpoint."""
     cfg.resolve_paths()
     task = get_task(cfg.task)
     task.check_options(cfg.env_options)
@@ -179,7 +201,7 @@ def train(cfg: TrainConfig) -> TrainResult:
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
 
-    expert = load_expert(cfg, task)
+    expert = load_expert(cfg, task) if cfg.reward_model is not None else None
     policy, reward_model = configure_models(cfg, task)
     hp = cfg.ppo
     envs = task.make_batched_env(hp.n_envs, **cfg.env_options)
@@ -187,7 +209,11 @@ def train(cfg: TrainConfig) -> TrainResult:
     policy_optimizer = torch.optim.Adam(
         policy.parameters(), lr=cfg.policy.optimizer_lr, eps=cfg.policy.optimizer_eps, fused=True
     )
-    optimizers = {"policy": policy_optimizer, "reward_model": reward_model.make_optimizer()}
+    optimizers = {"policy": policy_optimizer}
+    if reward_model is not None:
+        optimizers["reward_model"] = reward_model.make_optimizer()
+    # The env reward's return statistics (RL on the env reward); a reward model keeps its own.
+    env_return_normalizer = RunningMeanStd((), clip=None)
     loss_fn = torch.compile(ppo_loss, dynamic=False) if cfg.compile else ppo_loss
     steps_per_iteration = hp.n_envs * hp.n_steps
     n_iterations = max(1, cfg.total_env_steps // steps_per_iteration)
@@ -196,10 +222,15 @@ def train(cfg: TrainConfig) -> TrainResult:
 
     if resume_from is not None:
         policy.load_state_dict(PPOPolicy.from_pretrained(resume_from / ckpt.PRETRAINED_MODEL).state_dict())
-        reward_state = type(reward_model).from_pretrained(resume_from / ckpt.REWARD_MODEL).state_dict()
-        reward_model.load_state_dict(reward_state)
+        if reward_model is not None:
+            reward_state = type(reward_model).from_pretrained(resume_from / ckpt.REWARD_MODEL).state_dict()
+            reward_model.load_state_dict(reward_state)
         tensors, state = ckpt.load_training_state(resume_from, optimizers)
         running_return.copy_(tensors["running_return"])
+        if reward_model is None:
+            env_return_normalizer.load_state_dict(
+                {k.removeprefix("env_return."): v for k, v in tensors.items() if k.startswith("env_return.")}
+            )
         collector.load_state_dict(state["collector"])
         start_iteration, wall_offset, last_eval = (
             state["iteration"],
@@ -213,7 +244,9 @@ def train(cfg: TrainConfig) -> TrainResult:
     )
     writer = _tensorboard_writer(run_dir) if cfg.tensorboard else None
 
-    summary_base = ckpt.summary_base(cfg, task.name, expert.n_episodes, len(expert))
+    summary_base = ckpt.summary_base(
+        cfg, task.name, expert.n_episodes if expert else None, len(expert) if expert else None
+    )
 
     def save(iteration: int, wall: float) -> Path:
         env_steps = iteration * steps_per_iteration
@@ -238,7 +271,10 @@ def train(cfg: TrainConfig) -> TrainResult:
             cfg,
             summary,
             optimizers,
-            {"running_return": running_return},
+            {
+                "running_return": running_return,
+                **{f"env_return.{k}": v for k, v in env_return_normalizer.state_dict().items()},
+            },
             state,
         )
 
@@ -265,12 +301,17 @@ def train(cfg: TrainConfig) -> TrainResult:
                 )
             rollout = collector.collect()
             t1 = time.perf_counter()
-            expert_obs_n = policy.obs_normalizer.normalize(expert.obs)
-            disc_stats = update_discriminator(
-                reward_model, optimizers["reward_model"], expert_obs_n, expert.actions, rollout
-            )
-            t2 = time.perf_counter()
-            relabel_rewards(reward_model, rollout, running_return)
+            if reward_model is None:
+                disc_stats: dict[str, float] = {}
+                t2 = time.perf_counter()
+                env_rewards(rollout, hp, running_return, env_return_normalizer)
+            else:
+                expert_obs_n = policy.obs_normalizer.normalize(expert.obs)
+                disc_stats = update_discriminator(
+                    reward_model, optimizers["reward_model"], expert_obs_n, expert.actions, rollout
+                )
+                t2 = time.perf_counter()
+                relabel_rewards(reward_model, rollout, running_return)
             t3 = time.perf_counter()
             ppo_stats = ppo_update(policy, policy_optimizer, rollout, hp, loss_fn)
             t4 = time.perf_counter()
@@ -305,8 +346,8 @@ def train(cfg: TrainConfig) -> TrainResult:
                         writer.add_scalar(key, value, env_steps)
             bar.set_postfix(
                 fps=f"{record['env_steps_per_s']:.0f}",
-                train_success="-" if len(recent) < 20 else f"{record['train_success_rate']:.2f}",
-                eval=f"{last_eval['pc_success']:.1f}%" if last_eval else "-",
+                train=_train_headline(record, len(recent), task.success_metric),
+                eval=headline(last_eval, task.success_metric),
                 refresh=False,
             )
             bar.update(steps_per_iteration)
@@ -339,6 +380,12 @@ def _eval_record(eval_info: dict[str, Any], env_steps: int) -> dict[str, Any]:
     from lerobot_drail.evaluation import overall_summary
 
     return {"env_steps": env_steps, **overall_summary(eval_info)}
+
+
+def _train_headline(record: dict[str, Any], n_episodes: int, success_metric: bool) -> str:
+    if n_episodes < 20:
+        return "-"
+    return f"{record['train_success_rate']:.2f}" if success_metric else f"{record['train_env_return']:.1f}"
 
 
 def _mean(values: list[float]) -> float | None:

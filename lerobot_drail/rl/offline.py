@@ -31,6 +31,7 @@ from tqdm import tqdm
 from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
+from lerobot_drail.evaluation import headline
 from lerobot_drail.rl.adversarial import TrainResult, run_evaluation
 from lerobot_drail.tasks import TaskSpec, get_task
 from lerobot_drail.vision import observation_features, task_obs_shape, to_unit_frames
@@ -206,7 +207,7 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
             bar.update(steps_per_epoch)
             bar.set_postfix(
                 loss=f"{record['loss']:.4f}",
-                eval=f"{last_eval['pc_success']:.1f}%" if last_eval else "-",
+                eval=headline(last_eval, task.success_metric),
                 refresh=False,
             )
             if (

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import torch
 
+from lerobot_drail.nn import RunningMeanStd
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.rl.rollout import Rollout
 
@@ -28,6 +29,10 @@ class PPOHyperparameters:
     entropy_coef: float = 1e-4
     normalize_advantages: bool = True
     linear_lr_decay: bool = True
+    # RL on the environment's reward (no reward model): divide each reward by the running std
+    # of the discounted return, then clip to +-env_reward_clip (CleanRL's NormalizeReward).
+    normalize_env_reward: bool = True
+    env_reward_clip: float | None = 10.0
 
     def __post_init__(self) -> None:
         for name in ("n_envs", "n_steps", "n_epochs", "n_minibatches"):
@@ -37,6 +42,27 @@ class PPOHyperparameters:
             raise ValueError(
                 f"ppo.n_minibatches ({self.n_minibatches}) must divide n_envs * n_steps ({self.n_envs * self.n_steps})"
             )
+
+
+@torch.no_grad()
+def scale_by_return_std(
+    rewards: torch.Tensor,
+    done: torch.Tensor,
+    running_return: torch.Tensor,
+    normalizer: RunningMeanStd,
+    gamma: float,
+) -> torch.Tensor:
+    """Rewards (T, N) divided by the running std of the per-env discounted reward return.
+
+    No centring. `running_return` (N) carries each env's discounted return across rollouts and
+    is reset where `done`; it and `normalizer` are updated in place."""
+    scaled = torch.empty_like(rewards)
+    for t in range(rewards.shape[0]):
+        running_return.mul_(gamma).add_(rewards[t])
+        normalizer.update(running_return)
+        scaled[t] = normalizer.scale(rewards[t])
+        running_return.mul_(1.0 - done[t])
+    return scaled
 
 
 def compute_gae(

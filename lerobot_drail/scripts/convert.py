@@ -24,7 +24,7 @@ from pathlib import Path
 from lerobot.configs import parser
 
 from lerobot_drail.scripts._cli import CommandError, cli_entry, import_task_modules
-from lerobot_drail.tasks.registry import TaskSpec, get_task
+from lerobot_drail.tasks.registry import TaskSpec, get_task, task_names
 
 
 @dataclass
@@ -46,7 +46,8 @@ class ConvertConfig:
     seed: int = 0
     # Maze only: fraction of the 26 cells used as start/goal, in (0, 1]; default 0.5.
     coverage: float | None = None
-    # Fetch tasks only: noise level r scaling the object and goal sampling boxes; default 1.0.
+    # Tasks with a noise level (Fetch, HandRotate: ratio r; AntReach: joint noise eps); default
+    # the task's record_options.
     noise: float | None = None
     # Std of the expert's Gaussian action noise; default the expert's (0.5 for maze).
     action_noise: float | None = None
@@ -104,9 +105,11 @@ def validate(cfg: ConvertConfig, task: TaskSpec) -> None:
             raise ValueError(f"--coverage must be in (0, 1], got {cfg.coverage}")
     if cfg.noise is not None:
         if "noise" not in task.record_options:
-            raise ValueError(f"--noise applies to the fetch tasks only, not to {task.name}")
-        if not cfg.noise > 0:
-            raise ValueError(f"--noise must be positive, got {cfg.noise}")
+            with_noise = ", ".join(t for t in task_names() if "noise" in get_task(t).record_options)
+            raise ValueError(
+                f"--noise applies to the tasks with a noise level ({with_noise}), not to {task.name}"
+            )
+        task.make_env(noise=cfg.noise).close()  # the task validates its own level
     if cfg.action_noise is not None and cfg.action_noise < 0:
         raise ValueError(f"--action_noise must be >= 0, got {cfg.action_noise}")
     if task.make_expert is None:

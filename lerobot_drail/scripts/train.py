@@ -1,8 +1,10 @@
-"""`lerobot-drail-train`: adversarial imitation learning (DRAIL and baselines) with PPO, or
-offline training (bc, diffusion_mlp) when the config's reward_model is null.
+"""`lerobot-drail-train`: adversarial imitation learning (DRAIL and baselines) with PPO,
+offline training (bc, diffusion_mlp) when the config's reward_model is null, or PPO on the
+task's own reward (expert training) when reward_model is null and policy.type is ppo.
 
     lerobot-drail-train --config_path=configs/maze/drail.yaml [--total_env_steps=...] [--seed=...]
     lerobot-drail-train --config_path=configs/maze/bc.yaml [--epochs=...]
+    lerobot-drail-train --config_path=configs/walker/expert_ppo.yaml
     lerobot-drail-train --config_path=configs/maze/drail.yaml --output_dir=<run> --resume=true
 """
 
@@ -18,7 +20,7 @@ from lerobot_drail.scripts._cli import cli_entry
 
 @parser.wrap()
 def _train(cfg: TrainConfig) -> None:
-    if cfg.reward_model is None:
+    if cfg.reward_model is None and cfg.policy.type != "ppo":
         from lerobot_drail.rl.offline import train_offline as train
     else:
         from lerobot_drail.rl.adversarial import train

@@ -80,6 +80,25 @@ class TaskEnv(gym.Env):
         self._set_sim_state(state["sim"])
 
 
+def get_mujoco_state(model: Any, data: Any) -> np.ndarray:
+    """MuJoCo's full integration state (time, qpos, qvel, act, warm start, controls, applied
+    forces, mocap poses, ...): what continuing a simulation bit-for-bit needs."""
+    import mujoco
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    return state
+
+
+def set_mujoco_state(model: Any, data: Any, state: Any) -> None:
+    """Restore a `get_mujoco_state` vector and recompute the derived quantities (mj_forward)."""
+    import mujoco
+
+    mujoco.mj_setState(model, data, np.asarray(state, dtype=np.float64), mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_forward(model, data)
+
+
 def _jsonable(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         return value.tolist()

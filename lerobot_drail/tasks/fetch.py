@@ -21,7 +21,7 @@ import numpy as np
 from gymnasium_robotics.envs.fetch.pick_and_place import MujocoFetchPickAndPlaceEnv
 from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
 
-from lerobot_drail.tasks.base import TaskEnv
+from lerobot_drail.tasks.base import TaskEnv, get_mujoco_state, set_mujoco_state
 from lerobot_drail.tasks.registry import TaskSpec, register_task
 
 NOISE_LEVELS = (1.0, 1.25, 1.5, 1.75, 2.0)
@@ -157,13 +157,8 @@ class FetchTaskEnv(TaskEnv):
 
     def _sim_state(self) -> dict[str, Any]:
         fetch = self.fetch
-        mj = fetch._mujoco
-        spec = mj.mjtState.mjSTATE_INTEGRATION
-        state = np.empty(mj.mj_stateSize(fetch.model, spec))
-        mj.mj_getState(fetch.model, fetch.data, state, spec)
         return {
-            # time, qpos, qvel, act, warm start, ctrl, applied forces, mocap pose, ...
-            "integration_state": state,
+            "integration_state": get_mujoco_state(fetch.model, fetch.data),
             # The next step re-centres the mocap on the welded gripper body's pose, which MuJoCo
             # computed before the last integration: keep it as it was rather than recompute it.
             "xpos": fetch.data.xpos.copy(),
@@ -175,12 +170,7 @@ class FetchTaskEnv(TaskEnv):
 
     def _set_sim_state(self, state: dict[str, Any]) -> None:
         fetch = self.fetch
-        mj = fetch._mujoco
-        spec = mj.mjtState.mjSTATE_INTEGRATION
-        mj.mj_setState(
-            fetch.model, fetch.data, np.asarray(state["integration_state"], dtype=np.float64), spec
-        )
-        mj.mj_forward(fetch.model, fetch.data)
+        set_mujoco_state(fetch.model, fetch.data, state["integration_state"])
         fetch.data.xpos[:] = np.asarray(state["xpos"]).reshape(fetch.data.xpos.shape)
         fetch.data.xquat[:] = np.asarray(state["xquat"]).reshape(fetch.data.xquat.shape)
         fetch.goal = np.asarray(state["goal"], dtype=np.float64)

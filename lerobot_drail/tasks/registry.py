@@ -49,6 +49,9 @@ class TaskSpec:
     default_episodes: int = 100
     # A default transition budget instead of an episode count (the last episode is cut at it).
     default_transitions: int | None = None
+    # Return-judged tasks (e.g. Walker): demonstrations keep only full-horizon episodes whose
+    # return exceeds this.
+    demo_min_return: float | None = None
     dataset_card: str | None = None  # file name in datasets_cards/
     # Pixel tasks: observations are uint8 arrays of this (channels, height, width) shape and
     # `obs_names` names the channels (e.g. the stacked frames); None for vector observations.

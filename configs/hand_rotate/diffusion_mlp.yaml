@@ -1,0 +1,24 @@
+# The MLP diffusion policy on HandRotate with the paper's hyperparameters (appendix tables;
+# method-facts sections 2, 5). Offline: no reward model, no environment interaction.
+#   lerobot-drail-train --config_path=configs/hand_rotate/diffusion_mlp.yaml
+task: hand_rotate
+seed: 1
+reward_model: null
+policy:
+  type: diffusion_mlp
+  # The table's "5 layers, hidden 2100", counted like DRAIL's denoisers (two layers fewer than the table).
+  hidden_dims: [2100, 2100, 2100]
+  num_diffusion_steps: 1000
+  sampling_steps: null      # null: the full 1000-step ancestral DDPM chain (method-facts)
+  clip_sample: 1.0          # predicted clean action clamped to the action range [-1, 1]
+  optimizer_lr: 0.0001      # decayed linearly to 0 over all steps
+  grad_clip_norm: 0.5
+epochs: 2000
+batch_size: 128
+# Sampling the full chain is slow on CPU: evaluate only at the end by default.
+eval_every_epochs: 0
+save_every_epochs: 200
+eval:
+  n_episodes: 100
+  n_envs: 10
+  seed: 1000

@@ -1,0 +1,21 @@
+# Behaviour cloning on Walker with the paper's hyperparameters (appendix tables; method-facts
+# sections 2, 5). Offline: no reward model, no environment interaction during training.
+#   lerobot-drail-train --config_path=configs/walker/bc.yaml
+task: walker
+seed: 1
+reward_model: null
+policy:
+  type: bc
+  # The table's "3 layers, hidden 256" counts the Linear layers of the tanh MLP.
+  hidden_dims: [256, 256]
+  activation: tanh
+  optimizer_lr: 0.0001      # decayed linearly to 0 over all steps
+  grad_clip_norm: 0.5
+epochs: 1000
+batch_size: 128
+eval_every_epochs: 100
+save_every_epochs: 100
+eval:
+  n_episodes: 10
+  n_envs: 10
+  seed: 1000

@@ -1,0 +1,106 @@
+"""Experts trained by reinforcement learning (Walker, AntReach, HandRotate), shipped with the package.
+
+Each `lerobot_drail/experts/<task>/` folder holds a PPO policy exported from a training run
+(`config.json`, `model.safetensors`, the observation statistics inside) and `expert_info.json`
+(the run, its env steps and the measured evaluation), so demonstrations can be recorded again
+without retraining: `lerobot-drail-convert --task=<task>` uses it like a scripted expert.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+EXPERTS_DIR = Path(__file__).resolve().parent
+EXPERT_INFO = "expert_info.json"
+
+
+class MissingExpertError(FileNotFoundError):
+    pass
+
+
+def expert_dir(task_name: str) -> Path:
+    return EXPERTS_DIR / task_name
+
+
+class PolicyExpert:
+    """A trained PPO policy used as a demonstrator: acts with the Gaussian mean by default
+    (`stochastic=True` samples, seeded by `seed`)."""
+
+    def __init__(
+        self, task_name: str, seed: int = 0, stochastic: bool = False, path: str | Path | None = None
+    ):
+        from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
+
+        folder = Path(path) if path is not None else expert_dir(task_name)
+        if not (folder / "model.safetensors").is_file():
+            raise MissingExpertError(
+                f"no trained {task_name} expert in {folder}; train one with "
+                f"`lerobot-drail-train --config_path=configs/{task_name}/expert_ppo.yaml` and export it "
+                f"with `python scripts/export_expert.py --task={task_name} --run=<run folder>`"
+            )
+        self.policy = PPOPolicy.from_pretrained(folder).eval()
+        self.folder = folder
+        info_file = folder / EXPERT_INFO
+        self.info: dict[str, Any] = json.loads(info_file.read_text()) if info_file.is_file() else {}
+        self.stochastic = stochastic
+        self.generator = torch.Generator().manual_seed(seed)
+
+    @property
+    def summary(self) -> str:
+        """One line for dataset cards: how the expert was trained and what it measured."""
+        if not self.info:
+            return f"a PPO policy loaded from {self.folder.name}/"
+        ev = self.info["evaluation"]["expert"]
+        return (
+            f"a PPO policy trained for {self.info['env_steps']:,} env steps on the task reward; "
+            f"over {ev['n_episodes']} seeded evaluation episodes it scored return "
+            f"{ev['return_mean']:.1f} ± {ev['return_std']:.1f} and success {ev['pc_success']:.1f} %"
+        )
+
+    def reset(self, env: Any, obs: np.ndarray) -> None:
+        pass
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        obs_n = self.policy.obs_normalizer.normalize(torch.as_tensor(obs, dtype=torch.float32)[None])
+        mean, _ = self.policy.forward_normalized(obs_n)
+        if self.stochastic:
+            std = self.policy.log_std.exp()
+            mean = mean + std * torch.randn(mean.shape, generator=self.generator)
+        return mean[0].numpy()
+
+
+def policy_expert(task_name: str) -> Callable[..., PolicyExpert]:
+    """The `TaskSpec.make_expert` of a task whose expert is a committed trained policy."""
+
+    def make(seed: int = 0, stochastic: bool = False, path: str | Path | None = None) -> PolicyExpert:
+        return PolicyExpert(task_name, seed=seed, stochastic=stochastic, path=path)
+
+    return make
+
+
+def export_expert(task_name: str, checkpoint: Path, info: dict[str, Any], dest: Path | None = None) -> Path:
+    """Copy a training checkpoint's policy into the experts folder with its `expert_info.json`."""
+    pretrained = Path(checkpoint) / "pretrained_model"
+    if not (pretrained / "model.safetensors").is_file():
+        raise FileNotFoundError(
+            f"{checkpoint} is not a training checkpoint (no pretrained_model/model.safetensors)"
+        )
+    dest = Path(dest) if dest is not None else expert_dir(task_name)
+    tmp = dest.with_name(f".tmp-{dest.name}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for name in ("config.json", "model.safetensors"):
+        shutil.copy2(pretrained / name, tmp / name)
+    (tmp / EXPERT_INFO).write_text(json.dumps(info, indent=2) + "\n")
+    if dest.exists():
+        shutil.rmtree(dest)
+    tmp.rename(dest)
+    return dest

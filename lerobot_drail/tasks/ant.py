@@ -1,0 +1,206 @@
+"""AntReach: gymnasium's MuJoCo ant (`ant.xml`, `Ant-v5` machinery) walks to a goal 5 m away.
+
+Episode: the ant starts in the xml's `init_qpos` standing pose at the origin; the goal is
+`5 (cos a, sin a)` with a ~ U(0, pi), on the upper half circle around the start. One step is
+10 MuJoCo substeps of 10 ms (RK4), so 0.1 s; horizon 50 steps. Success when the torso's xy is
+within 0.5 m of the goal, which ends the episode. There is no health termination: the original
+task never ends early except on success, gymnasium's torso height range (0.2, 1.0) does not
+detect a flipped ant (its torso rests at z ~ 0.27) but ends random-action jumps (z up to ~2),
+and early termination would bias the learned rewards of the imitation methods.
+
+Noise eps (option `noise`, 0, 0.01, 0.03 or 0.05): qpos = init_qpos + U(-eps, eps) on every
+coordinate (the torso quaternion is renormalised); joint velocities start at zero. The paper
+records demonstrations without noise and trains and evaluates at 0.03 (main results).
+
+Observation (107, float32), in this order:
+
+* [0:13]   qpos without torso x, y: torso z, torso quaternion (w, x, y, z), 8 joint angles
+           (hip_1, ankle_1, ..., hip_4, ankle_4),
+* [13:27]  qvel: torso linear velocity (3), torso angular velocity (3), 8 joint velocities,
+* [27:105] MuJoCo `cfrc_ext` of the 13 bodies (world body excluded, it is always 0), 6 each
+           (torque x, y, z, force x, y, z), clipped to [-1, 1],
+* [105:107] goal - torso xy.
+
+The original task's 132 dimensions come from a goal body with its own free joint in the model;
+its qpos, qvel and contact entries carry no information beyond the goal-relative pair.
+Action (8): motor commands in [-1, 1] (gear 150) in ant.xml's actuator order: hip_4, ankle_4,
+hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3.
+
+Reward (dense, for training an RL expert): with d the torso-to-goal distance before and after
+the step and dt = 0.1 s,
+``r = (d_before - d_after) / dt - 0.05 |a|^2 + 10 [success]``:
+speed toward the goal in m/s, a small control cost and a bonus on reaching the goal.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.mujoco.ant_v5 import AntEnv
+
+from lerobot_drail.experts import policy_expert
+from lerobot_drail.tasks.base import TaskEnv, get_mujoco_state, set_mujoco_state
+from lerobot_drail.tasks.registry import TaskSpec, register_task
+
+DESCRIPTION = "AntReach: walk the ant to the goal on the half circle"
+HORIZON = 50
+FRAME_SKIP = 10  # ant.xml's timestep is 10 ms: 0.1 s per step
+GOAL_RADIUS = 5.0
+SUCCESS_DISTANCE = 0.5
+NOISE_LEVELS = (0.0, 0.01, 0.03, 0.05)
+CTRL_COST = 0.05
+SUCCESS_BONUS = 10.0
+ANT_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", "ant.xml")
+# A top-down-ish view of the half circle (the goal is drawn as a sphere of the success radius).
+CAMERA = {
+    "trackbodyid": -1,
+    "distance": 15.0,
+    "elevation": -60.0,
+    "azimuth": 90.0,
+    "lookat": np.array([0.0, 2.0, 0.0]),
+}
+
+
+def _names(model: mujoco.MjModel) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(observation names, action names) from the ant model."""
+    joints = [model.joint(i).name for i in range(1, model.njnt)]  # the hinges after the free root
+    # Each unnamed body is a lower leg carrying one ankle joint: name it after that joint.
+    bodies = [
+        model.body(b).name or f"{model.joint(model.body_jntadr[b]).name}_link" for b in range(1, model.nbody)
+    ]
+    obs = (
+        "torso_z",
+        *(f"torso_q{c}" for c in "wxyz"),
+        *(f"{j}_angle" for j in joints),
+        *(f"torso_v{c}" for c in "xyz"),
+        *(f"torso_w{c}" for c in "xyz"),
+        *(f"{j}_velocity" for j in joints),
+        *(f"contact_{b}_{c}" for b in bodies for c in ("tx", "ty", "tz", "fx", "fy", "fz")),
+        "goal_rel_x",
+        "goal_rel_y",
+    )
+    actions = tuple(f"{model.joint(model.actuator_trnid[i, 0]).name}_torque" for i in range(model.nu))
+    return obs, actions
+
+
+OBS_NAMES, ACTION_NAMES = _names(mujoco.MjModel.from_xml_path(ANT_XML))
+OBS_DIM = len(OBS_NAMES)
+GOAL_SLICE = slice(OBS_DIM - 2, OBS_DIM)
+CONTACT_SLICE = slice(27, OBS_DIM - 2)
+
+
+def check_noise(noise: float) -> float:
+    """The noise level as a float; ValueError unless it is a finite number >= 0."""
+    noise = float(noise)
+    if not (np.isfinite(noise) and noise >= 0):
+        raise ValueError(
+            f"noise must be a finite number >= 0 (e.g. {', '.join(map(str, NOISE_LEVELS))}), got {noise}"
+        )
+    return noise
+
+
+class AntReachEnv(TaskEnv):
+    """AntReach on gymnasium's `Ant-v5` simulation with the paper's protocol (see the module)."""
+
+    def __init__(self, noise: float = 0.0, render_mode: str | None = None):
+        self.noise = check_noise(noise)
+        super().__init__(HORIZON, DESCRIPTION, render_mode)
+        # Only the simulation, initial pose and renderer of AntEnv are used: its reward,
+        # observation, reset noise and health check are replaced.
+        self.ant = AntEnv(
+            xml_file=ANT_XML,
+            frame_skip=FRAME_SKIP,
+            default_camera_config=CAMERA,
+            reset_noise_scale=0.0,
+            terminate_when_unhealthy=False,
+            render_mode=render_mode,
+        )
+        self.model, self.data = self.ant.model, self.ant.data
+        self.dt = self.ant.dt
+        self.init_qpos = self.model.numeric("init_qpos").data.copy()
+        self.goal = np.array([0.0, GOAL_RADIUS])
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(len(ACTION_NAMES),), dtype=np.float32)
+        self.metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / self.dt)}
+        self._obs = np.zeros(OBS_DIM)
+        self._contact = self._obs[CONTACT_SLICE].reshape(-1, 6)
+
+    def distance(self) -> float:
+        """Torso-to-goal distance in the xy plane."""
+        q = self.data.qpos
+        return float(np.hypot(self.goal[0] - q[0], self.goal[1] - q[1]))
+
+    def _observe(self) -> np.ndarray:
+        obs, data = self._obs, self.data
+        obs[0:13] = data.qpos[2:]
+        obs[13:27] = data.qvel
+        np.clip(data.cfrc_ext[1:], -1.0, 1.0, out=self._contact)
+        obs[GOAL_SLICE] = self.goal - data.qpos[:2]
+        return obs
+
+    def _reset_sim(self, options: dict[str, Any] | None) -> np.ndarray:
+        mujoco.mj_resetData(self.model, self.data)
+        qpos = self.init_qpos + self.np_random.uniform(-self.noise, self.noise, self.model.nq)
+        qpos[3:7] /= np.linalg.norm(qpos[3:7])
+        angle = self.np_random.uniform(0.0, np.pi)
+        self.goal = GOAL_RADIUS * np.array([np.cos(angle), np.sin(angle)])
+        self.ant.set_state(qpos, np.zeros(self.model.nv))
+        mujoco.mj_rnePostConstraint(self.model, self.data)  # contact forces of the start pose
+        return self._observe()
+
+    def _step_sim(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool]:
+        before = self.distance()
+        self.ant.do_simulation(action, FRAME_SKIP)
+        after = self.distance()
+        success = after < SUCCESS_DISTANCE
+        reward = (before - after) / self.dt - CTRL_COST * float(action @ action) + SUCCESS_BONUS * success
+        return self._observe(), reward, success, success
+
+    def render(self):
+        # The goal is not part of the model: draw it as a marker (cleared after every frame).
+        viewer = self.ant.mujoco_renderer._get_viewer(self.render_mode)
+        viewer.add_marker(
+            pos=np.array([*self.goal, 0.05]),
+            size=np.full(3, SUCCESS_DISTANCE),
+            rgba=np.array([1.0, 0.2, 0.2, 0.5]),
+        )
+        return self.ant.render()
+
+    def close(self) -> None:
+        self.ant.close()
+
+    def _sim_state(self) -> dict[str, Any]:
+        return {"mujoco": get_mujoco_state(self.model, self.data), "goal": self.goal.copy()}
+
+    def _set_sim_state(self, state: dict[str, Any]) -> None:
+        set_mujoco_state(self.model, self.data, state["mujoco"])
+        mujoco.mj_rnePostConstraint(self.model, self.data)
+        self.goal = np.asarray(state["goal"], dtype=np.float64)
+
+
+ANT_REACH = register_task(
+    TaskSpec(
+        name="ant_reach",
+        env_type="drail_ant_reach",
+        gym_id="lerobot_drail/AntReach-v0",
+        description=DESCRIPTION,
+        obs_names=OBS_NAMES,
+        action_names=ACTION_NAMES,
+        horizon=HORIZON,
+        fps=10,
+        robot_type="ant",
+        make_env=AntReachEnv,
+        make_expert=policy_expert("ant_reach"),
+        success_metric=True,
+        # The paper records demonstrations without noise and trains at 0.03.
+        record_options={"noise": 0.0},
+        train_options={"noise": 0.03},
+        default_transitions=10000,
+        dataset_card="ant_reach.md",
+    )
+)

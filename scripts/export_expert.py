@@ -1,0 +1,185 @@
+"""Evaluate an RL expert's training checkpoint, ship it as the task's expert, and report its curve.
+
+    python scripts/export_expert.py --task walker --run outputs/experts/walker/seed1 --episodes 20
+
+1. evaluates the run's last checkpoint on `--episodes` seeded episodes (seeds from 5000, mean
+   action, at the demonstration options `task.record_options`), next to a uniform-random policy
+   on the same episodes;
+2. copies its policy to `lerobot_drail/experts/<task>/` with `expert_info.json` (the run, env
+   steps, wall time, this evaluation) unless `--no_export`;
+3. writes `results/expert_<task>_training.{md,png,json}`: the run's return (or success) against
+   env steps and wall time, from its metrics.jsonl.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import lerobot_drail  # noqa: F401
+from lerobot_drail.evaluation import evaluate_policy
+from lerobot_drail.experts import export_expert
+from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
+from lerobot_drail.tasks import get_task
+
+EVAL_ENVS = 10  # tests/test_experts.py replays the first batch with the same batching
+
+
+class RandomPolicy(torch.nn.Module):
+    """Uniform actions in [-1, 1]: the same-run baseline."""
+
+    def __init__(self, action_dim: int, seed: int):
+        super().__init__()
+        self.action_dim = action_dim
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def reset(self) -> None:
+        pass
+
+    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        n = next(iter(batch.values())).shape[0]
+        return torch.rand(n, self.action_dim, generator=self.generator) * 2 - 1
+
+
+def summarize(eval_info: dict) -> dict:
+    episodes = eval_info["per_episode"]
+    returns = np.array([e["sum_reward"] for e in episodes])
+    return {
+        "n_episodes": len(episodes),
+        "pc_success": eval_info["overall"]["pc_success"],
+        "return_mean": float(returns.mean()),
+        "return_std": float(returns.std()),
+        "return_min": float(returns.min()),
+        "returns": [round(float(r), 4) for r in returns],
+        "successes": [bool(e["success"]) for e in episodes],
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--task", required=True)
+    ap.add_argument("--run", required=True, type=Path, help="training run folder")
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=5000)
+    ap.add_argument("--no_export", action="store_true", help="only evaluate and report")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    task = get_task(args.task)
+    checkpoint = (args.run / "checkpoints" / "last").resolve()
+    if not (checkpoint / "pretrained_model" / "model.safetensors").is_file():
+        sys.exit(f"error: {args.run} has no checkpoint (checkpoints/last)")
+    summary = json.loads((checkpoint / "pretrained_model" / "training_summary.json").read_text())
+    policy = PPOPolicy.from_pretrained(checkpoint / "pretrained_model").eval()
+    policy.config.stochastic_eval = False
+    options = dict(task.record_options)
+    runs = {
+        "expert": evaluate_policy(policy, task, args.episodes, args.seed, n_envs=EVAL_ENVS, options=options),
+        "random": evaluate_policy(
+            RandomPolicy(task.action_dim, 0),
+            task,
+            args.episodes,
+            args.seed,
+            n_envs=EVAL_ENVS,
+            options=options,
+        ),
+    }
+    measured = {name: summarize(info) for name, info in runs.items()}
+    info = {
+        "task": task.name,
+        "run": str(args.run),
+        "checkpoint": checkpoint.name,
+        "env_steps": summary["env_steps"],
+        "wall_time_s": summary["wall_time_s"],
+        "train_command": summary["command"],
+        "evaluation": {
+            "command": "python " + " ".join(sys.argv),
+            "seeds": f"{args.seed}..{args.seed + args.episodes - 1}",
+            "options": options,
+            "action": "Gaussian mean",
+            "n_envs": EVAL_ENVS,
+            **measured,
+        },
+    }
+    if not args.no_export:
+        print(f"exported to {export_expert(task.name, checkpoint, info)}")
+
+    metrics = [json.loads(line) for line in (args.run / "metrics.jsonl").read_text().splitlines()]
+    train = [m for m in metrics if "train_env_return" in m and m.get("train_env_return") is not None]
+    evals = [m for m in metrics if "eval_avg_sum_reward" in m]
+    key = "eval_pc_success" if task.success_metric else "eval_avg_sum_reward"
+    out = Path("results") / f"expert_{task.name}_training"
+    out.parent.mkdir(exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps({**info, "evals": evals}, indent=2))
+    _plot(out.with_suffix(".png"), task, train, evals, key)
+    unit = "success rate (%)" if task.success_metric else "return"
+    lines = [
+        f"# {task.name} expert: PPO on the task reward",
+        "",
+        f"Training: `{summary['command']}` ({summary['env_steps']:,} env steps, "
+        f"{summary['wall_time_s'] / 3600:.2f} h wall time on a shared 2-core machine).",
+        f"Report: `{info['evaluation']['command']}`; machine {platform.machine()}, {os.cpu_count()} cores, "
+        f"torch {torch.__version__}, 1 thread.",
+        "",
+        f"Evaluation of the last checkpoint ({checkpoint.name}) on {args.episodes} episodes, seeds "
+        f"{info['evaluation']['seeds']}, options {options}, mean action; same episodes with uniform random actions:",
+        "",
+        "| policy | success | return mean ± std | min |",
+        "|---|---:|---:|---:|",
+        *[
+            f"| {name} | {m['pc_success']:.1f}% | {m['return_mean']:.1f} ± {m['return_std']:.1f} | {m['return_min']:.1f} |"
+            for name, m in measured.items()
+        ],
+        "",
+        f"Periodic evaluations during training ({unit}, trainer's settings):",
+        "",
+        "| env steps | wall time (h) | value |",
+        "|---:|---:|---:|",
+        *[f"| {m['env_steps']:,} | {_wall(train, m['env_steps']):.2f} | {m[key]:.1f} |" for m in evals],
+        "",
+        f"![curve]({out.name}.png)",
+    ]
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def _wall(train: list[dict], env_steps: int) -> float:
+    before = [m["wall_time_s"] for m in train if m["env_steps"] <= env_steps]
+    return (before[-1] if before else 0.0) / 3600
+
+
+def _plot(path: Path, task, train: list[dict], evals: list[dict], key: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    train_key = "train_success_rate" if task.success_metric else "train_env_return"
+    scale = 100.0 if task.success_metric else 1.0
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, x_of, label in (
+        (axes[0], lambda m: m["env_steps"] / 1e6, "env steps (M)"),
+        (axes[1], lambda m: _wall(train, m["env_steps"]), "wall time (h)"),
+    ):
+        ax.plot(
+            [x_of(m) for m in train], [scale * m[train_key] for m in train], lw=1, label="training episodes"
+        )
+        if evals:
+            ax.plot([x_of(m) for m in evals], [m[key] for m in evals], "o-", label="evaluation")
+        ax.set_xlabel(label)
+        ax.set_ylabel("success rate (%)" if task.success_metric else "return")
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(f"{task.name} expert (PPO on the task reward)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,206 @@
+import json
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+from lerobot_drail.tasks import get_task
+from lerobot_drail.tasks.ant import (
+    CONTACT_SLICE,
+    CTRL_COST,
+    GOAL_RADIUS,
+    GOAL_SLICE,
+    SUCCESS_BONUS,
+    SUCCESS_DISTANCE,
+    AntReachEnv,
+)
+
+TASK = get_task("ant_reach")
+
+
+def _place(env: AntReachEnv, xy, qvel=None) -> None:
+    """Move the torso to `xy` (optionally with velocities `qvel`) and recompute the state."""
+    env.data.qpos[:2] = xy
+    if qvel is not None:
+        env.data.qvel[:] = qvel
+    mujoco.mj_forward(env.model, env.data)
+
+
+def test_registry():
+    assert (TASK.obs_dim, TASK.action_dim, TASK.horizon, TASK.fps) == (107, 8, 50, 10)
+    assert (TASK.env_type, TASK.gym_id, TASK.robot_type) == (
+        "drail_ant_reach",
+        "lerobot_drail/AntReach-v0",
+        "ant",
+    )
+    assert TASK.success_metric and TASK.make_expert is not None and TASK.default_transitions == 10000
+    assert TASK.record_options == {"noise": 0.0} and TASK.train_options == {"noise": 0.03}
+    assert len(set(TASK.obs_names)) == TASK.obs_dim and TASK.obs_names[-2:] == ("goal_rel_x", "goal_rel_y")
+    env = TASK.make_env(**TASK.train_options)
+    assert env.observation_space.shape == (107,) and env.action_space.shape == (8,)
+    assert env.dt == pytest.approx(0.1) and env.noise == 0.03
+    assert (env.model.nq, env.model.nv, env.model.nbody) == (15, 14, 14)
+
+
+def test_observation_layout():
+    env = AntReachEnv(noise=0.03)
+    obs, info = env.reset(seed=4)
+    assert obs.dtype == np.float32 and obs.shape == (107,) and info["is_success"] is False
+    rng = np.random.default_rng(0)
+    touched = 0
+    for _ in range(20):
+        obs, *_ = env.step(rng.uniform(-1, 1, 8))
+        d = env.data
+        np.testing.assert_allclose(obs[0:13], d.qpos[2:], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(obs[13:27], d.qvel, rtol=1e-6, atol=1e-5)
+        contact = obs[CONTACT_SLICE]
+        assert contact.shape == (78,) and np.all(np.abs(contact) <= 1.0)
+        np.testing.assert_allclose(contact, np.clip(d.cfrc_ext[1:], -1, 1).ravel(), atol=1e-6)
+        np.testing.assert_allclose(obs[GOAL_SLICE], env.goal - d.qpos[:2], atol=1e-5)
+        touched += np.any(contact != 0)
+    assert touched > 0  # the feet touch the floor: the contact entries are live
+
+
+def test_goal_on_upper_half_circle():
+    env = AntReachEnv()
+    goals = np.array([(env.reset(seed=s), env.goal.copy())[1] for s in range(200)])
+    np.testing.assert_allclose(np.linalg.norm(goals, axis=1), GOAL_RADIUS)
+    angles = np.arctan2(goals[:, 1], goals[:, 0])
+    assert np.all((angles >= 0) & (angles <= np.pi))
+    assert angles.min() < 0.1 * np.pi and angles.max() > 0.9 * np.pi  # the whole half circle
+    obs, _ = AntReachEnv().reset(seed=7)
+    again, _ = env.reset(seed=7)
+    assert np.array_equal(obs, again)
+
+
+def test_noise_levels():
+    env = AntReachEnv(noise=0.0)
+    init = env.model.numeric("init_qpos").data
+    for seed in range(3):
+        env.reset(seed=seed)
+        assert np.array_equal(env.data.qpos, init) and np.all(env.data.qvel == 0)
+    for eps in (0.01, 0.05):
+        env = AntReachEnv(noise=eps)
+        dev = []
+        for seed in range(40):
+            env.reset(seed=seed)
+            dev.append(env.data.qpos - init)
+            assert np.all(env.data.qvel == 0)
+            assert np.linalg.norm(env.data.qpos[3:7]) == pytest.approx(1.0)
+        dev = np.abs(np.array(dev))
+        joints = np.r_[0:3, 7:15]  # the quaternion is renormalised after the noise
+        assert dev[:, joints].max() <= eps and dev[:, joints].max() > 0.9 * eps
+        assert dev[:, 3:7].max() <= 1.1 * eps
+    for bad in (-0.01, float("nan")):
+        with pytest.raises(ValueError, match="noise must be a finite number >= 0"):
+            AntReachEnv(noise=bad)
+
+
+def test_success_terminates_and_timeout_truncates():
+    env = AntReachEnv()
+    env.reset(seed=1)
+    _place(env, env.goal + [0.1, 0.0])
+    obs, reward, terminated, truncated, info = env.step(np.zeros(8))
+    assert terminated and not truncated and info["is_success"]
+    assert np.linalg.norm(obs[GOAL_SLICE]) < SUCCESS_DISTANCE
+    assert reward > SUCCESS_BONUS - 2.0  # the bonus, plus a small progress term
+    env.reset(seed=1)
+    _place(env, env.goal + [SUCCESS_DISTANCE + 0.3, 0.0])
+    _, _, terminated, _, info = env.step(np.zeros(8))
+    assert not terminated and not info["is_success"]
+    env.reset(seed=2)
+    for t in range(50):  # standing still never reaches a goal 5 m away
+        _, _, terminated, truncated, info = env.step(np.zeros(8))
+        assert not terminated and not info["is_success"] and truncated == (t == 49)
+
+
+def test_reward_is_progress_toward_the_goal():
+    env = AntReachEnv()
+    rewards = {}
+    action = np.full(8, 0.5)
+    for sign in (1.0, -1.0):
+        env.reset(seed=3)
+        direction = env.goal / np.linalg.norm(env.goal)
+        qvel = np.zeros(14)
+        qvel[:2] = sign * 2.0 * direction  # slide the torso toward (+) or away from (-) the goal
+        _place(env, [0.0, 0.0], qvel)
+        before = env.distance()
+        _, rewards[sign], *_ = env.step(action)
+        after = env.distance()
+        expected = (before - after) / 0.1 - CTRL_COST * action @ action
+        assert rewards[sign] == pytest.approx(expected)
+        assert sign * (before - after) > 0.05
+    assert rewards[1.0] > 0 > rewards[-1.0]
+
+
+def test_get_set_state_continues_exactly():
+    env_a, env_b = AntReachEnv(noise=0.03), AntReachEnv(noise=0.03)
+    env_a.reset(seed=5)
+    env_b.reset(seed=99)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(80, 8))
+    for a in actions[:20]:
+        env_a.step(a)
+    env_b.set_state(json.loads(json.dumps(env_a.get_state())))
+    np.testing.assert_array_equal(env_b.goal, env_a.goal)
+    resets = 0
+    for a in actions[20:]:
+        out_a, out_b = env_a.step(a), env_b.step(a)
+        assert np.array_equal(out_a[0], out_b[0]) and out_a[1:4] == out_b[1:4]
+        if out_a[2] or out_a[3]:
+            resets += 1
+            assert np.array_equal(env_a.reset()[0], env_b.reset()[0])
+            assert np.array_equal(env_a.goal, env_b.goal)
+    assert resets >= 1
+
+
+def test_gym_id_and_env_config():
+    from lerobot.envs.configs import EnvConfig
+
+    from lerobot_drail.tasks import lerobot_envs  # noqa: F401  (registers the gym ids)
+
+    cfg = EnvConfig.get_choice_class(TASK.env_type)()
+    assert cfg.type == "drail_ant_reach" and cfg.gym_id == TASK.gym_id and cfg.fps == 10
+    assert cfg.gym_kwargs["noise"] == 0.03
+    assert cfg.features["agent_pos"].shape == (107,) and cfg.features["action"].shape == (8,)
+    assert cfg.features_map["agent_pos"] == "observation.state"
+    env = gym.make(TASK.gym_id, render_mode=None)
+    obs, _ = env.reset(seed=2, options={"lerobot_new_rollout": True})
+    raw, _ = AntReachEnv(noise=0.03).reset(seed=2)
+    np.testing.assert_array_equal(obs["agent_pos"], raw)
+    assert env.unwrapped.noise == 0.03
+    assert env.get_wrapper_attr("_max_episode_steps") == 50
+    obs, _, _, _, info = env.step(np.zeros(8, dtype=np.float32))
+    assert "is_success" in info and obs["agent_pos"].shape == (107,)
+    env.close()
+
+
+def test_render_draws_the_goal():
+    env = AntReachEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    env.goal = np.array([5.0, 0.0])
+    right = env.render()
+    env.goal = np.array([-5.0, 0.0])
+    left = env.render()
+    env.close()
+    assert right.shape == (480, 480, 3) and right.dtype == np.uint8
+    # The goal marker (red) sits on the side of the picture the goal is on.
+    red = [(f[..., 0].astype(int) - f[..., 1] > 100) for f in (right, left)]
+    assert red[0][:, 240:].sum() > 100 and red[0][:, :240].sum() == 0
+    assert red[1][:, :240].sum() > 100 and red[1][:, 240:].sum() == 0
+
+
+def test_dataset_card_fills():
+    from lerobot_drail.data import record
+
+    template = record._card_template(TASK)
+    env = AntReachEnv(**TASK.record_options)
+    values = record._static_card_values(
+        TASK, env, None, "me/ant_reach_expert", 0, 3, TASK.record_options, None, TASK.default_transitions
+    )
+    values.update({k: "1" for k in record._DYNAMIC_CARD_KEYS})
+    card = record.fill_card(template, values, TASK)
+    body = card.split("---", 2)[2].split("## Regenerate")[0]
+    assert "{" not in body and "Noise level 0.0" in card and "(107)" in card
+    assert ", ".join(TASK.obs_names) in card and "--task=ant_reach" in card

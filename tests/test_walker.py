@@ -1,0 +1,136 @@
+"""Walker2d task and PPO on the env reward (the RL-expert trainer): learning, exact resume."""
+
+import json
+import shutil
+
+import draccus
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from lerobot_drail.configs import TrainConfig
+from lerobot_drail.data.record import Episode, keeps_episode
+from lerobot_drail.experts import MissingExpertError, PolicyExpert, export_expert
+from lerobot_drail.nn import RunningMeanStd
+from lerobot_drail.rl.adversarial import train
+from lerobot_drail.rl.ppo import scale_by_return_std
+from lerobot_drail.tasks import get_task
+from lerobot_drail.tasks.walker import WalkerEnv
+
+
+def walker_config(output_dir, **overrides) -> TrainConfig:
+    args = {
+        "output_dir": str(output_dir),
+        "total_env_steps": 20 * 8 * 128,
+        "policy.hidden_dims": "[64,64]",
+        "policy.optimizer_lr": 0.001,
+        "ppo.n_envs": 8,
+        "ppo.n_steps": 128,
+        "ppo.n_minibatches": 4,
+        "ppo.n_epochs": 10,
+        "save_every_env_steps": 8 * 8 * 128,
+        "eval.n_episodes": 2,
+        "eval.n_envs": 2,
+        "eval.every_env_steps": 0,
+        "progress": "false",
+    }
+    args.update(overrides)
+    return draccus.parse(
+        TrainConfig,
+        config_path="configs/walker/expert_ppo.yaml",
+        args=[f"--{k}={v}" for k, v in args.items()],
+    )
+
+
+def test_walker_matches_gymnasium_walker2d():
+    task = get_task("walker")
+    assert (task.obs_dim, task.action_dim, task.horizon, task.success_metric) == (17, 6, 1000, False)
+    ours, ref = WalkerEnv(), gym.make("Walker2d-v5").unwrapped
+    obs, info = ours.reset(seed=0)
+    assert obs.shape == (17,) and obs.dtype == np.float32 and info["is_success"] is False
+    ref.reset(seed=0)
+    ref.set_state(ours.walker.data.qpos.copy(), ours.walker.data.qvel.copy())
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        action = rng.uniform(-1, 1, 6).astype(np.float32)
+        obs, reward, terminated, _, info = ours.step(action)
+        ref_obs, ref_reward, ref_terminated, _, _ = ref.step(action)
+        np.testing.assert_allclose(obs, ref_obs, rtol=1e-6, atol=1e-6)
+        assert reward == pytest.approx(ref_reward) and terminated == ref_terminated
+        assert info["is_success"] is False
+
+
+def test_walker_state_resumes_exactly():
+    env, other = WalkerEnv(), WalkerEnv()
+    env.reset(seed=3)
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (40, 6))
+    for a in actions[:20]:
+        env.step(a)
+    other.reset(seed=99)
+    other.set_state(json.loads(json.dumps(env.get_state())))
+    for a in actions[20:]:
+        assert np.array_equal(env.step(a)[0], other.step(a)[0])
+
+
+def test_demonstrations_keep_only_full_episodes_above_the_return_floor():
+    task = get_task("walker")
+
+    def episode(length: int, reward: float) -> Episode:
+        return Episode(
+            np.zeros((length, 17), np.float32),
+            np.zeros((length, 6), np.float32),
+            np.full(length, reward, np.float32),
+            np.zeros(length, bool),
+        )
+
+    assert keeps_episode(task, episode(1000, 5.1))
+    assert not keeps_episode(task, episode(1000, 4.9))  # return 4900
+    assert not keeps_episode(task, episode(999, 6.0))  # fell before the horizon
+
+
+def test_return_std_scaling_hand_computed():
+    rewards = torch.tensor([[1.0], [2.0]])
+    done = torch.tensor([[0.0], [1.0]])
+    running, norm = torch.zeros(1), RunningMeanStd((), epsilon=0.0, clip=None)
+    scaled = scale_by_return_std(rewards, done, running, norm, gamma=0.5)
+    # returns seen: 1, then 0.5 * 1 + 2 = 2.5; their variance after each update: 0 then 0.5625
+    assert scaled[0, 0].item() == pytest.approx(1.0 / (1e-8) ** 0.5, rel=1e-3)
+    assert scaled[1, 0].item() == pytest.approx(2.0 / 0.75, rel=1e-6)
+    assert running.item() == 0.0  # reset at the episode end
+
+
+def test_ppo_on_env_reward_learns_and_resumes_exactly(tmp_path):
+    torch.manual_seed(0)
+    full = train(walker_config(tmp_path / "full"))
+    metrics = [json.loads(line) for line in (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()]
+    returns = [m["train_env_return"] for m in metrics if "train_env_return" in m]
+    # An untrained walker falls at once (return about 0); PPO on the reward gets it moving.
+    assert returns[-1] > returns[0] + 50, returns
+    assert "disc_loss" not in metrics[0] and "policy_loss" in metrics[0]
+    assert not (full.checkpoint / "reward_model").exists()
+    summary = json.loads((full.checkpoint / "pretrained_model" / "training_summary.json").read_text())
+    assert summary["method"] == "ppo" and summary["dataset"] is None
+
+    interrupted = tmp_path / "interrupted"
+    shutil.copytree(tmp_path / "full", interrupted, symlinks=True)
+    shutil.rmtree(interrupted / "checkpoints" / "000020480")
+    (interrupted / "checkpoints" / "last").unlink()
+    (interrupted / "checkpoints" / "last").symlink_to("000016384")
+    resumed = train(walker_config(interrupted, resume="true"))
+    a = load_file(str(full.checkpoint / "pretrained_model" / "model.safetensors"))
+    b = load_file(str(resumed.checkpoint / "pretrained_model" / "model.safetensors"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+    # The exported policy acts as the task's expert.
+    dest = export_expert("walker", full.checkpoint, {"env_steps": full.env_steps}, dest=tmp_path / "expert")
+    expert = get_task("walker").make_expert(path=dest)
+    assert isinstance(expert, PolicyExpert)
+    env = WalkerEnv()
+    obs, _ = env.reset(seed=0)
+    action = expert.act(obs)
+    assert action.shape == (6,) and np.isfinite(action).all()
+    with pytest.raises(MissingExpertError, match="expert_ppo.yaml"):
+        get_task("walker").make_expert(path=tmp_path / "nowhere")
