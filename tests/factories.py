@@ -2,12 +2,16 @@
 
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+import draccus
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
 from lerobot_drail.checkpoint import save_policy
+from lerobot_drail.configs import TrainConfig
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 
@@ -77,3 +81,73 @@ def expert_and_random_maze_data(maze_task, maze_dataset):
         if term or trunc:
             obs, _ = env.reset()
     return expert.obs, expert.actions, torch.tensor(np.array(obs_list)), torch.tensor(np.array(act_list))
+
+
+def parse_train_config(config_path: str, options: dict[str, Any]) -> TrainConfig:
+    """`TrainConfig` from a config file and `{"dotted.name": value}` command-line options."""
+    return draccus.parse(
+        TrainConfig, config_path=config_path, args=[f"--{k}={v}" for k, v in options.items()]
+    )
+
+
+def assert_resumes_exactly(
+    make_env: Callable[[], Any],
+    n_actions: int,
+    seed: int = 5,
+    other_seed: int = 99,
+    split: int = 20,
+    action_seed: int = 0,
+    extra_check: Callable[[Any, Any], None] | None = None,
+) -> int:
+    """Step env A for `split` seeded uniform actions, copy its `get_state()` through JSON into env
+    B (reset with `other_seed`), then step both with the remaining actions: identical
+    observations, rewards and end flags, and identical reset observations after each episode end.
+    `extra_check(a, b)` runs after the copy and after every reset. Returns the number of resets."""
+    import numpy as np
+
+    env_a, env_b = make_env(), make_env()
+    env_a.reset(seed=seed)
+    env_b.reset(seed=other_seed)
+    rng = np.random.default_rng(action_seed)
+    actions = rng.uniform(-1, 1, size=(n_actions, env_a.action_space.shape[0]))
+    for a in actions[:split]:
+        env_a.step(a)
+    env_b.set_state(json.loads(json.dumps(env_a.get_state())))
+    if extra_check is not None:
+        extra_check(env_a, env_b)
+    resets = 0
+    for a in actions[split:]:
+        out_a, out_b = env_a.step(a), env_b.step(a)
+        assert np.array_equal(out_a[0], out_b[0]) and out_a[1:4] == out_b[1:4]
+        if out_a[2] or out_a[3]:
+            resets += 1
+            assert np.array_equal(env_a.reset()[0], env_b.reset()[0])
+            if extra_check is not None:
+                extra_check(env_a, env_b)
+    return resets
+
+
+def assert_lerobot_env_config(task, noise: float) -> None:
+    """The task's LeRobot `EnvConfig` (type, gym id, fps, noise passed to the env, features) and its
+    gym id: the first observation is the raw env's, and a step reports `is_success`."""
+    import gymnasium as gym
+    import numpy as np
+    from lerobot.envs.configs import EnvConfig
+
+    from lerobot_drail.tasks import lerobot_envs  # noqa: F401  (registers the gym ids)
+
+    cfg = EnvConfig.get_choice_class(task.env_type)()
+    assert (cfg.type, cfg.gym_id, cfg.fps) == (task.env_type, task.gym_id, task.fps)
+    assert cfg.gym_kwargs["noise"] == noise
+    assert cfg.features["agent_pos"].shape == (task.obs_dim,)
+    assert cfg.features["action"].shape == (task.action_dim,)
+    assert cfg.features_map["agent_pos"] == "observation.state"
+    env = gym.make(task.gym_id, render_mode=None)
+    obs, _ = env.reset(seed=2, options={"lerobot_new_rollout": True})
+    raw, _ = task.make_env(noise=noise).reset(seed=2)
+    np.testing.assert_array_equal(obs["agent_pos"], raw)
+    assert env.unwrapped.noise == noise
+    assert env.get_wrapper_attr("_max_episode_steps") == task.horizon
+    obs, _, _, _, info = env.step(np.zeros(task.action_dim, dtype=np.float32))
+    assert "is_success" in info and obs["agent_pos"].shape == (task.obs_dim,)
+    env.close()

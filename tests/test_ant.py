@@ -1,9 +1,7 @@
-import json
-
-import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from factories import assert_lerobot_env_config, assert_resumes_exactly
 
 from lerobot_drail.tasks import get_task
 from lerobot_drail.tasks.ant import (
@@ -135,45 +133,14 @@ def test_reward_is_progress_toward_the_goal():
 
 
 def test_get_set_state_continues_exactly():
-    env_a, env_b = AntReachEnv(noise=0.03), AntReachEnv(noise=0.03)
-    env_a.reset(seed=5)
-    env_b.reset(seed=99)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, size=(80, 8))
-    for a in actions[:20]:
-        env_a.step(a)
-    env_b.set_state(json.loads(json.dumps(env_a.get_state())))
-    np.testing.assert_array_equal(env_b.goal, env_a.goal)
-    resets = 0
-    for a in actions[20:]:
-        out_a, out_b = env_a.step(a), env_b.step(a)
-        assert np.array_equal(out_a[0], out_b[0]) and out_a[1:4] == out_b[1:4]
-        if out_a[2] or out_a[3]:
-            resets += 1
-            assert np.array_equal(env_a.reset()[0], env_b.reset()[0])
-            assert np.array_equal(env_a.goal, env_b.goal)
-    assert resets >= 1
+    def same_goal(env_a: AntReachEnv, env_b: AntReachEnv) -> None:
+        np.testing.assert_array_equal(env_b.goal, env_a.goal)
+
+    assert assert_resumes_exactly(lambda: AntReachEnv(noise=0.03), 80, extra_check=same_goal) >= 1
 
 
 def test_gym_id_and_env_config():
-    from lerobot.envs.configs import EnvConfig
-
-    from lerobot_drail.tasks import lerobot_envs  # noqa: F401  (registers the gym ids)
-
-    cfg = EnvConfig.get_choice_class(TASK.env_type)()
-    assert cfg.type == "drail_ant_reach" and cfg.gym_id == TASK.gym_id and cfg.fps == 10
-    assert cfg.gym_kwargs["noise"] == 0.03
-    assert cfg.features["agent_pos"].shape == (107,) and cfg.features["action"].shape == (8,)
-    assert cfg.features_map["agent_pos"] == "observation.state"
-    env = gym.make(TASK.gym_id, render_mode=None)
-    obs, _ = env.reset(seed=2, options={"lerobot_new_rollout": True})
-    raw, _ = AntReachEnv(noise=0.03).reset(seed=2)
-    np.testing.assert_array_equal(obs["agent_pos"], raw)
-    assert env.unwrapped.noise == 0.03
-    assert env.get_wrapper_attr("_max_episode_steps") == 50
-    obs, _, _, _, info = env.step(np.zeros(8, dtype=np.float32))
-    assert "is_success" in info and obs["agent_pos"].shape == (107,)
-    env.close()
+    assert_lerobot_env_config(TASK, noise=0.03)
 
 
 def test_render_draws_the_goal():

@@ -5,7 +5,6 @@ import json
 import math
 import shutil
 
-import draccus
 import factories
 import pytest
 import torch
@@ -288,10 +287,7 @@ def offline_config(dataset, output_dir, method, **overrides) -> TrainConfig:
         "eval.n_envs": 10,
         "progress": "false",
     }
-    args.update(overrides)
-    return draccus.parse(
-        TrainConfig, config_path=f"configs/maze/{method}.yaml", args=[f"--{k}={v}" for k, v in args.items()]
-    )
+    return factories.parse_train_config(f"configs/maze/{method}.yaml", args | overrides)
 
 
 class ZeroPolicy:
@@ -426,9 +422,7 @@ def test_reward_model_plugs_into_the_adversarial_trainer(maze_dataset, tmp_path,
         "eval.every_env_steps": 0,
         "progress": "false",
     }
-    cfg = draccus.parse(
-        TrainConfig, config_path=f"configs/maze/{method}.yaml", args=[f"--{k}={v}" for k, v in args.items()]
-    )
+    cfg = factories.parse_train_config(f"configs/maze/{method}.yaml", args)
     result = train(cfg)
     assert json.loads((result.checkpoint / "reward_model" / "config.json").read_text())["type"] == method
     first = metrics(tmp_path / "run")[0]

@@ -1,7 +1,6 @@
-import json
-
 import numpy as np
 import pytest
+from factories import assert_resumes_exactly
 
 from lerobot_drail.tasks import get_task, task_names
 from lerobot_drail.tasks.fetch import (
@@ -114,22 +113,7 @@ def test_random_policy_truncates_at_horizon():
 @pytest.mark.parametrize("name", sorted(ENVS))
 def test_get_set_state_continues_exactly(name):
     env_cls = ENVS[name][0]
-    env_a, env_b = env_cls(noise=1.5), env_cls(noise=1.5)
-    env_a.reset(seed=5)
-    env_b.reset(seed=99)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, size=(130, env_a.action_space.shape[0]))
-    for a in actions[:20]:
-        env_a.step(a)
-    env_b.set_state(json.loads(json.dumps(env_a.get_state())))
-    resets = 0
-    for a in actions[20:]:
-        out_a, out_b = env_a.step(a), env_b.step(a)
-        assert np.array_equal(out_a[0], out_b[0]) and out_a[1:4] == out_b[1:4]
-        if out_a[2] or out_a[3]:
-            resets += 1
-            assert np.array_equal(env_a.reset()[0], env_b.reset()[0])
-    assert resets >= 1
+    assert assert_resumes_exactly(lambda: env_cls(noise=1.5), 130) >= 1
 
 
 def test_record_round_trip(tmp_path):

@@ -1,9 +1,8 @@
-import json
-
 import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from factories import assert_lerobot_env_config, assert_resumes_exactly
 
 from lerobot_drail.tasks import get_task, task_names
 from lerobot_drail.tasks.hand import (
@@ -150,37 +149,8 @@ def test_neutral_hand_truncates_at_horizon_without_success():
 
 
 def test_get_set_state_continues_exactly():
-    env_a, env_b = HandRotateEnv(noise=1.5), HandRotateEnv(noise=1.5)
-    env_a.reset(seed=5)
-    env_b.reset(seed=99)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, size=(75, 20))
-    for a in actions[:20]:
-        env_a.step(a)
-    env_b.set_state(json.loads(json.dumps(env_a.get_state())))
-    resets = 0
-    for a in actions[20:]:
-        out_a, out_b = env_a.step(a), env_b.step(a)
-        assert np.array_equal(out_a[0], out_b[0]) and out_a[1:4] == out_b[1:4]
-        if out_a[2] or out_a[3]:
-            resets += 1
-            assert np.array_equal(env_a.reset()[0], env_b.reset()[0])
-    assert resets >= 1
+    assert assert_resumes_exactly(lambda: HandRotateEnv(noise=1.5), 75) >= 1
 
 
 def test_gym_id_and_env_config():
-    from lerobot.envs.configs import EnvConfig
-
-    from lerobot_drail.tasks import lerobot_envs  # noqa: F401  (registers the gym ids)
-
-    cfg = EnvConfig.get_choice_class(TASK.env_type)()
-    assert cfg.type == "drail_hand_rotate" and cfg.gym_id == TASK.gym_id and cfg.fps == 25
-    assert cfg.gym_kwargs["noise"] == 1.5
-    assert cfg.features["agent_pos"].shape == (68,) and cfg.features["action"].shape == (20,)
-    assert cfg.features_map["agent_pos"] == "observation.state"
-    env = gym.make(TASK.gym_id, render_mode=None)
-    obs, _ = env.reset(seed=2)
-    raw, _ = HandRotateEnv(noise=1.5).reset(seed=2)
-    np.testing.assert_array_equal(obs["agent_pos"], raw)
-    assert env.unwrapped.noise == 1.5
-    env.close()
+    assert_lerobot_env_config(TASK, noise=1.5)

@@ -114,10 +114,9 @@ def test_dataset_round_trip(tmp_path):
 def test_configs_train_and_the_reward_map_api(tmp_path, method):
     """configs/sine/<method>.yaml trains on a Sine dataset (no success trimming) and the saved
     discriminator evaluates D(s, a) on a grid through the public API."""
-    import draccus
+    from factories import parse_train_config
     from lerobot.rewards.factory import get_reward_model_class
 
-    from lerobot_drail.configs import TrainConfig
     from lerobot_drail.data.record import record_expert_dataset
     from lerobot_drail.rl.adversarial import train
 
@@ -138,11 +137,7 @@ def test_configs_train_and_the_reward_map_api(tmp_path, method):
         "eval.every_env_steps": 0,
         "progress": "false",
     }
-    cfg = draccus.parse(
-        TrainConfig,
-        config_path=f"configs/sine/{method}.yaml",
-        args=[f"--{k}={v}" for k, v in overrides.items()],
-    )
+    cfg = parse_train_config(f"configs/sine/{method}.yaml", overrides)
     assert cfg.task == "sine" and cfg.reward_model.type == method and cfg.reward_model.normalize_reward
     if method == "drail":
         assert cfg.reward_model.label_dim == 1

@@ -5,9 +5,9 @@ import shutil
 import subprocess
 import sys
 
-import draccus
 import pytest
 import torch
+from factories import parse_train_config
 from safetensors.torch import load_file
 
 from lerobot_drail.configs import TrainConfig
@@ -32,10 +32,7 @@ def tiny_config(dataset, output_dir, **overrides) -> TrainConfig:
         "eval.every_env_steps": 0,
         "progress": "false",
     }
-    args.update(overrides)
-    return draccus.parse(
-        TrainConfig, config_path="configs/maze/drail.yaml", args=[f"--{k}={v}" for k, v in args.items()]
-    )
+    return parse_train_config("configs/maze/drail.yaml", args | overrides)
 
 
 def policy_weights(checkpoint):

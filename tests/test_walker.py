@@ -3,11 +3,11 @@
 import json
 import shutil
 
-import draccus
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from factories import assert_resumes_exactly, parse_train_config
 from safetensors.torch import load_file
 
 from lerobot_drail.configs import TrainConfig
@@ -36,12 +36,7 @@ def walker_config(output_dir, **overrides) -> TrainConfig:
         "eval.every_env_steps": 0,
         "progress": "false",
     }
-    args.update(overrides)
-    return draccus.parse(
-        TrainConfig,
-        config_path="configs/walker/expert_ppo.yaml",
-        args=[f"--{k}={v}" for k, v in args.items()],
-    )
+    return parse_train_config("configs/walker/expert_ppo.yaml", args | overrides)
 
 
 def test_walker_matches_gymnasium_walker2d():
@@ -63,16 +58,7 @@ def test_walker_matches_gymnasium_walker2d():
 
 
 def test_walker_state_resumes_exactly():
-    env, other = WalkerEnv(), WalkerEnv()
-    env.reset(seed=3)
-    rng = np.random.default_rng(1)
-    actions = rng.uniform(-1, 1, (40, 6))
-    for a in actions[:20]:
-        env.step(a)
-    other.reset(seed=99)
-    other.set_state(json.loads(json.dumps(env.get_state())))
-    for a in actions[20:]:
-        assert np.array_equal(env.step(a)[0], other.step(a)[0])
+    assert_resumes_exactly(WalkerEnv, 40, seed=3, action_seed=1)
 
 
 def test_demonstrations_keep_only_full_episodes_above_the_return_floor():
