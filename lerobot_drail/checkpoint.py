@@ -112,7 +112,7 @@ def _write_checkpoint(
 ) -> None:
     pretrained = tmp / PRETRAINED_MODEL
     save_policy(policy, pretrained, dataset_stats)
-    with open(pretrained / TRAIN_CONFIG, "w") as f:
+    with open(pretrained / TRAIN_CONFIG, "w") as f, draccus.config_type("json"):
         draccus.dump(train_config, f, indent=2)
     (pretrained / TRAINING_SUMMARY).write_text(json.dumps(summary, indent=2))
     if reward_model is not None:

@@ -431,6 +431,24 @@ def _eval_info(
     }
 
 
+class UniformRandomPolicy:
+    """Actions uniform on the task's action box (seeded): the random-policy baseline that
+    benchmarks evaluate next to a trained policy, on the same episodes."""
+
+    def __init__(self, task: TaskSpec, seed: int = 0):
+        space = task.make_env().action_space
+        self.low = torch.as_tensor(space.low, dtype=torch.float32)
+        self.high = torch.as_tensor(space.high, dtype=torch.float32)
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def reset(self) -> None:
+        pass
+
+    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        n = next(v for v in batch.values() if isinstance(v, torch.Tensor)).shape[0]
+        return self.low + (self.high - self.low) * torch.rand(n, self.low.shape[0], generator=self.generator)
+
+
 def headline(summary: dict[str, Any] | None, success_metric: bool) -> str:
     """Short text of an `overall_summary` for progress bars: the success rate, or the average
     return for tasks judged by return."""

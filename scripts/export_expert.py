@@ -24,28 +24,12 @@ import numpy as np
 import torch
 
 import lerobot_drail  # noqa: F401
-from lerobot_drail.evaluation import evaluate_policy
+from lerobot_drail.evaluation import UniformRandomPolicy, evaluate_policy
 from lerobot_drail.experts import export_expert
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.tasks import get_task
 
 EVAL_ENVS = 10  # tests/test_experts.py replays the first batch with the same batching
-
-
-class RandomPolicy(torch.nn.Module):
-    """Uniform actions in [-1, 1]: the same-run baseline."""
-
-    def __init__(self, action_dim: int, seed: int):
-        super().__init__()
-        self.action_dim = action_dim
-        self.generator = torch.Generator().manual_seed(seed)
-
-    def reset(self) -> None:
-        pass
-
-    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        n = next(iter(batch.values())).shape[0]
-        return torch.rand(n, self.action_dim, generator=self.generator) * 2 - 1
 
 
 def summarize(eval_info: dict) -> dict:
@@ -82,7 +66,7 @@ def main() -> None:
     runs = {
         "expert": evaluate_policy(policy, task, args.episodes, args.seed, n_envs=EVAL_ENVS, options=options),
         "random": evaluate_policy(
-            RandomPolicy(task.action_dim, 0),
+            UniformRandomPolicy(task, seed=0),
             task,
             args.episodes,
             args.seed,

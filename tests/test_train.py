@@ -5,6 +5,7 @@ import shutil
 import subprocess
 import sys
 
+import draccus
 import pytest
 import torch
 from factories import parse_train_config
@@ -56,6 +57,10 @@ def test_training_writes_lerobot_run_folder(maze_dataset, tmp_path):
     assert (result.checkpoint / "reward_model" / "model.safetensors").exists()
     summary = json.loads((pretrained / "training_summary.json").read_text())
     assert summary["task"] == "maze" and summary["method"] == "drail" and summary["env_steps"] == 768
+    json.loads((pretrained / "train_config.json").read_text())  # JSON, as LeRobot writes it
+    with draccus.config_type("json"):
+        reloaded = draccus.parse(TrainConfig, config_path=str(pretrained / "train_config.json"), args=[])
+    assert reloaded.reward_model.type == "drail" and reloaded.total_env_steps == 768
     metrics = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     assert [m["env_steps"] for m in metrics] == [256, 512, 768, 768]
     assert {"disc_loss", "d_expert", "policy_loss", "env_steps_per_s", "train_success_rate"} <= set(

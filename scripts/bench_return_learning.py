@@ -1,5 +1,5 @@
-"""Learning curves on CarRacing (judged by the return): report runs of `lerobot-drail-train`
-with same-protocol baselines.
+"""Learning curves of a task judged by its return (CarRacing, Walker): report runs of
+`lerobot-drail-train` with same-protocol baselines.
 
 Reads the periodic and final evaluations (`eval_avg_sum_reward`) of each run's metrics.jsonl,
 x = env steps (adversarial runs) or epochs (offline runs), and evaluates with the run's own
@@ -9,7 +9,7 @@ the config (same seed, same architecture) and a uniform random-action policy. Wr
 
     lerobot-drail-train --config_path=configs/car_racing/drail.yaml --total_env_steps=81920 \
         --eval.every_env_steps=16384 --eval.n_episodes=10 --output_dir=outputs/bench/car_racing_drail/seed1
-    python scripts/bench_car_racing_learning.py --run outputs/bench/car_racing_drail/seed1 \
+    python scripts/bench_return_learning.py --run outputs/bench/car_racing_drail/seed1 \
         --out results/car_racing_drail_learning --title "DRAIL on CarRacing"
 """
 
@@ -24,20 +24,6 @@ import sys
 from pathlib import Path
 
 import torch
-
-
-class UniformRandomPolicy:
-    """Actions uniform on the task's action box (steer [-1, 1], gas and brake [0, 1])."""
-
-    def __init__(self, low: torch.Tensor, high: torch.Tensor):
-        self.low, self.high = low, high
-
-    def reset(self) -> None:
-        pass
-
-    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        n = next(iter(v for v in batch.values() if isinstance(v, torch.Tensor))).shape[0]
-        return self.low + (self.high - self.low) * torch.rand(n, self.low.shape[0])
 
 
 def curve(metrics: Path, key: str) -> list[dict]:
@@ -65,15 +51,17 @@ def baselines(config_path: str, overrides: list[str]) -> dict[str, float]:
 
     import lerobot_drail  # noqa: F401
     from lerobot_drail.configs import TrainConfig
+    from lerobot_drail.evaluation import UniformRandomPolicy
     from lerobot_drail.rl.adversarial import configure_models, run_evaluation
     from lerobot_drail.rl.offline import configure_offline_policy
     from lerobot_drail.tasks import get_task
 
     torch.set_num_threads(1)
-    cfg = draccus.parse(TrainConfig, config_path=config_path, args=overrides)
+    with draccus.config_type("json" if str(config_path).endswith(".json") else "yaml"):
+        cfg = draccus.parse(TrainConfig, config_path=config_path, args=overrides)
     task = get_task(cfg.task)
     torch.manual_seed(cfg.seed)
-    if cfg.reward_model is not None:
+    if cfg.policy.type == "ppo":
         policy, _ = configure_models(cfg, task)
         pre = post = None
     else:
@@ -81,11 +69,7 @@ def baselines(config_path: str, overrides: list[str]) -> dict[str, float]:
         stats["action"]["std"] = torch.ones(task.action_dim)
         policy, pre, post = configure_offline_policy(cfg, task, stats)
     untrained = run_evaluation(policy, task, cfg, pre, post)["overall"]["avg_sum_reward"]
-    space = task.make_env().action_space
-    uniform = UniformRandomPolicy(
-        torch.as_tensor(space.low, dtype=torch.float32), torch.as_tensor(space.high, dtype=torch.float32)
-    )
-    random_return = run_evaluation(uniform, task, cfg)["overall"]["avg_sum_reward"]
+    random_return = run_evaluation(UniformRandomPolicy(task), task, cfg)["overall"]["avg_sum_reward"]
     return {"untrained": float(untrained), "uniform_random": float(np.float64(random_return))}
 
 
