@@ -12,6 +12,10 @@
   of `diffusion.TimeEmbeddedMLP`, so `diffusion.denoising_loss` trains it unchanged.
 - `UNetEncoder`: the U-Net's down path alone, the state encoder of the diffusion policy.
 
+On CPU both U-Nets run in channels-last memory with `group_norm.group_norm_nhwc` (same math,
+float32 rounding; about 1.3-1.5x faster per training step, `results/unet_profile.md`);
+`channels_last=False`, other devices, or a missing C++ compiler keep the NCHW layout.
+
 Which trunk a model uses follows from its observation feature: `observation.image` with a
 (C, H, W) shape selects these networks, `observation.state` the MLPs.
 """
@@ -27,6 +31,8 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.utils.constants import OBS_IMAGE, OBS_STATE
 from torch import Tensor, nn
 
+from lerobot_drail.group_norm import available as nhwc_group_norm_available
+from lerobot_drail.group_norm import group_norm_nhwc
 from lerobot_drail.nn import mlp
 
 # --- features -----------------------------------------------------------------------------------
@@ -159,6 +165,17 @@ def sinusoidal_embedding(t: Tensor, dim: int, max_period: float = 10000.0) -> Te
     return emb if dim % 2 == 0 else torch.cat([emb, torch.zeros_like(emb[:, :1])], dim=-1)
 
 
+def norm_silu(norm: nn.GroupNorm, x: Tensor) -> Tensor:
+    """SiLU(GroupNorm(x)) with `norm`'s parameters, in x's memory layout."""
+    return group_norm_nhwc(x, norm.num_groups, norm.weight, norm.bias, norm.eps, silu=True)
+
+
+def use_channels_last(enabled: bool, x: Tensor) -> bool:
+    """Whether a U-Net with `channels_last=enabled` runs x in channels-last memory: on CPU
+    float32 only, and only with the NHWC GroupNorm kernel (PyTorch's own is slower there)."""
+    return enabled and x.device.type == "cpu" and x.dtype == torch.float32 and nhwc_group_norm_available()
+
+
 class ResBlock(nn.Module):
     """GroupNorm -> SiLU -> 3x3 conv (+ projected embedding) -> GroupNorm -> SiLU -> 3x3 conv,
     plus a (1x1-projected) skip. `emb_dim=None` drops the embedding input."""
@@ -173,10 +190,10 @@ class ResBlock(nn.Module):
         self.skip = nn.Conv2d(in_ch, out_ch, 1) if in_ch != out_ch else nn.Identity()
 
     def forward(self, x: Tensor, emb: Tensor | None = None) -> Tensor:
-        h = self.conv1(torch.nn.functional.silu(self.norm1(x)))
+        h = self.conv1(norm_silu(self.norm1, x))
         if self.emb is not None:
             h = h + self.emb(torch.nn.functional.silu(emb))[:, :, None, None]
-        h = self.conv2(torch.nn.functional.silu(self.norm2(h)))
+        h = self.conv2(norm_silu(self.norm2, h))
         return h + self.skip(x)
 
 
@@ -230,6 +247,9 @@ class UNetDenoiser(nn.Module):
     embedding of width channels[0] through a 2-layer SiLU MLP (width 4 * channels[0]); with
     `num_classes`, a learned class embedding of the same width is added to it (the label `cond`,
     a (B,) integer tensor). No attention and no middle block.
+
+    `channels_last`: compute in channels-last memory on CPU (`use_channels_last`); the output
+    is returned NCHW-contiguous either way and agrees to float32 rounding.
     """
 
     def __init__(
@@ -239,8 +259,10 @@ class UNetDenoiser(nn.Module):
         num_classes: int | None = None,
         layers_per_block: int = 2,
         groups: int = 4,
+        channels_last: bool = True,
     ):
         super().__init__()
+        self.channels_last = channels_last
         channels = list(channels)
         emb_dim = 4 * channels[0]
         self.time_dim = channels[0]
@@ -275,17 +297,20 @@ class UNetDenoiser(nn.Module):
             if cond is None:
                 raise ValueError("this U-Net is class-conditional: pass the labels as cond")
             emb = emb + self.class_embedding(cond.long())
+        if use_channels_last(self.channels_last, x_t):
+            x_t = x_t.contiguous(memory_format=torch.channels_last)
         h, skips = self.down(x_t, emb)
         for blocks, up in zip(self.up_levels, self.upsamples, strict=True):
             for block in blocks:
                 h = block(torch.cat([h, skips.pop()], dim=1), emb)
             h = up(h)
-        return self.conv_out(torch.nn.functional.silu(self.norm_out(h)))
+        return self.conv_out(norm_silu(self.norm_out, h)).contiguous()
 
 
 class UNetEncoder(nn.Module):
     """The U-Net's down path as a state encoder (the diffusion policy's): frames -> ResBlock
-    levels with a stride-2 conv after each -> flattened (B, channels[-1] * H/8 * W/8)."""
+    levels with a stride-2 conv after each -> flattened (B, channels[-1] * H/8 * W/8).
+    `channels_last` as in `UNetDenoiser`."""
 
     def __init__(
         self,
@@ -293,12 +318,17 @@ class UNetEncoder(nn.Module):
         channels: Sequence[int] = (4, 8, 16),
         layers_per_block: int = 2,
         groups: int = 4,
+        channels_last: bool = True,
     ):
         super().__init__()
+        self.channels_last = channels_last
         c, h, w = image_shape
         self.down = DownPath(c, list(channels), None, layers_per_block, groups, downsample_last=True)
         with torch.no_grad():
             self.feature_dim = int(self.down(torch.zeros(1, c, h, w))[0].numel())
 
     def forward(self, frames: Tensor) -> Tensor:
-        return self.down(to_unit_frames(frames))[0].flatten(1)
+        x = to_unit_frames(frames)
+        if use_channels_last(self.channels_last, x):
+            x = x.contiguous(memory_format=torch.channels_last)
+        return self.down(x)[0].flatten(1)

@@ -91,6 +91,42 @@ def test_unet_keeps_the_input_shape_and_uses_the_label():
     assert (out_pos - out_neg).abs().amax(dim=(1, 2, 3)).min() > 1e-6  # every sample sees its label
 
 
+def test_unet_channels_last_path_matches_nchw(monkeypatch):
+    """The CPU fast path (channels-last + NHWC GroupNorm kernel) is the same function: equal
+    outputs and gradients to float32 rounding, every GroupNorm through the kernel."""
+    from lerobot_drail import group_norm
+
+    calls = []
+    apply = group_norm._GroupNormNHWC.apply
+    monkeypatch.setattr(group_norm._GroupNormNHWC, "apply", lambda *a: calls.append(1) or apply(*a))
+    torch.manual_seed(0)
+    fast = UNetDenoiser(5, (4, 8, 16), num_classes=2)
+    slow = UNetDenoiser(5, (4, 8, 16), num_classes=2, channels_last=False)
+    slow.load_state_dict(fast.state_dict())
+    x, t, c = torch.randn(4, 5, 32, 32), torch.tensor([0, 10, 500, 999]), torch.tensor([1, 0, 1, 0])
+    outs = []
+    for net in (slow, fast):
+        out = net(x, t, c)
+        (out * torch.linspace(-1, 1, out.numel()).view_as(out)).sum().backward()
+        outs.append(out)
+    n_norms = sum(isinstance(m, torch.nn.GroupNorm) for m in fast.modules())
+    assert len(calls) == n_norms and outs[1].is_contiguous()
+    torch.testing.assert_close(outs[1], outs[0], rtol=1e-4, atol=1e-5)
+    # Biases right before a one-channel-per-group GroupNorm have a zero gradient up to rounding,
+    # so the tolerance is relative to the largest gradient.
+    scale = max(p.grad.abs().max().item() for p in slow.parameters())
+    for (name, p_fast), p_slow in zip(fast.named_parameters(), slow.parameters(), strict=True):
+        torch.testing.assert_close(p_fast.grad, p_slow.grad, rtol=1e-3, atol=1e-5 * scale, msg=name)
+
+    from lerobot_drail.vision import UNetEncoder
+
+    torch.manual_seed(0)
+    enc_fast, enc_slow = UNetEncoder(SHAPE), UNetEncoder(SHAPE, channels_last=False)
+    enc_slow.load_state_dict(enc_fast.state_dict())
+    obs = frames(3)
+    torch.testing.assert_close(enc_fast(obs), enc_slow(obs), rtol=1e-4, atol=1e-5)
+
+
 @pytest.mark.parametrize("cls, config_cls", REWARD_MODELS, ids=lambda c: getattr(c, "name", ""))
 def test_reward_model_forward_backward_on_frames(cls, config_cls):
     model = reward_model(cls, config_cls)
