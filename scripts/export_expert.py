@@ -2,7 +2,8 @@
 
     python scripts/export_expert.py --task walker --run outputs/experts/walker/seed1 --episodes 20
 
-1. evaluates the run's last checkpoint on `--episodes` seeded episodes (seeds from 5000, mean
+1. evaluates the run's last checkpoint (or `--checkpoint NAME`) on `--episodes` seeded episodes
+   (seeds from 5000, mean
    action, at the demonstration options `task.record_options`), next to a uniform-random policy
    on the same episodes;
 2. copies its policy to `lerobot_drail/experts/<task>/` with `expert_info.json` (the run, env
@@ -52,13 +53,16 @@ def main() -> None:
     ap.add_argument("--run", required=True, type=Path, help="training run folder")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=5000)
+    ap.add_argument(
+        "--checkpoint", default="last", help="checkpoint name in <run>/checkpoints (default: last)"
+    )
     ap.add_argument("--no_export", action="store_true", help="only evaluate and report")
     args = ap.parse_args()
     torch.set_num_threads(1)
     task = get_task(args.task)
-    checkpoint = (args.run / "checkpoints" / "last").resolve()
+    checkpoint = (args.run / "checkpoints" / args.checkpoint).resolve()
     if not (checkpoint / "pretrained_model" / "model.safetensors").is_file():
-        sys.exit(f"error: {args.run} has no checkpoint (checkpoints/last)")
+        sys.exit(f"error: {args.run} has no checkpoint checkpoints/{args.checkpoint}")
     summary = json.loads((checkpoint / "pretrained_model" / "training_summary.json").read_text())
     policy = PPOPolicy.from_pretrained(checkpoint / "pretrained_model").eval()
     policy.config.stochastic_eval = False
@@ -111,7 +115,7 @@ def main() -> None:
         f"Report: `{info['evaluation']['command']}`; machine {platform.machine()}, {os.cpu_count()} cores, "
         f"torch {torch.__version__}, 1 thread.",
         "",
-        f"Evaluation of the last checkpoint ({checkpoint.name}) on {args.episodes} episodes, seeds "
+        f"Evaluation of checkpoint {checkpoint.name} on {args.episodes} episodes, seeds "
         f"{info['evaluation']['seeds']}, options {options}, mean action; same episodes with uniform random actions:",
         "",
         "| policy | success | return mean ± std | min |",

@@ -120,3 +120,26 @@ def test_ppo_on_env_reward_learns_and_resumes_exactly(tmp_path):
     assert action.shape == (6,) and np.isfinite(action).all()
     with pytest.raises(MissingExpertError, match="expert_ppo.yaml"):
         get_task("walker").make_expert(path=tmp_path / "nowhere")
+
+
+def test_convert_records_walker_demonstrations_with_the_shipped_expert(tmp_path, capsys):
+    from lerobot_drail.data.load import load_expert_transitions
+    from lerobot_drail.scripts import convert
+
+    root = tmp_path / "walker"
+    convert.main([f"--root={root}", "--task=walker", "--n_episodes=1", "--min_return=4800"])
+    assert "kept 1 of 1 episodes (full length, return above 4800)" in capsys.readouterr().out
+    data = load_expert_transitions(root, task=get_task("walker"), trim_at_success=False)
+    assert len(data) == 1000 and data.n_episodes == 1
+    card = (root / "README.md").read_text()
+    assert "--min_return=4800" in card and "return above\n  4800" in card
+
+
+def test_min_return_is_refused_for_tasks_without_a_floor(tmp_path, capsys):
+    from lerobot_drail.scripts import convert
+
+    with pytest.raises(SystemExit) as e:
+        convert.main([f"--root={tmp_path / 'out'}", "--task=maze", "--min_return=1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1 and "--min_return applies to return-judged tasks" in err[0]
+    assert list(tmp_path.iterdir()) == []

@@ -516,6 +516,8 @@ def _static_card_values(
         command.append(f"--noise={env_options['noise']}")
     if action_noise is not None:
         command.append(f"--action_noise={action_noise}")
+    if task.demo_min_return is not None:
+        command.append(f"--min_return={task.demo_min_return:g}")
     return {
         **task_card_values(task, repo_id),
         "seed": seed,
@@ -526,6 +528,7 @@ def _static_card_values(
         "n_coverage_cells": len(cells) if cells is not None else "n/a",
         "action_noise": action_noise if action_noise is not None else "n/a",
         "expert_summary": getattr(expert, "summary", "n/a"),
+        "demo_min_return": f"{task.demo_min_return:g}" if task.demo_min_return is not None else "n/a",
         "command": " ".join(command),
         "lerobot_version": version("lerobot"),
         "codebase_version": CODEBASE_VERSION,

@@ -15,6 +15,7 @@ The dataset goes to `--root` (default `$HF_LEROBOT_HOME/<repo_id>`, i.e.
 
 # No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
 # real annotation of the wrapped function's first argument.
+import dataclasses
 import logging
 import re
 import sys
@@ -51,6 +52,9 @@ class ConvertConfig:
     noise: float | None = None
     # Std of the expert's Gaussian action noise; default the expert's (0.5 for maze).
     action_noise: float | None = None
+    # Return-judged tasks with a demonstration floor (Walker): keep only full-horizon episodes
+    # whose return is above this; default the task's (5000 for walker, the paper's).
+    min_return: float | None = None
     # Replace an existing dataset at root (only once the new one is complete).
     overwrite: bool = False
     # Convert this original demonstration file (torch.save dict, see lerobot_drail.data.original)
@@ -86,7 +90,7 @@ def validate(cfg: ConvertConfig, task: TaskSpec) -> None:
     if cfg.source is not None:
         given = [
             f"--{k}"
-            for k in ("n_episodes", "n_transitions", "coverage", "noise", "action_noise")
+            for k in ("n_episodes", "n_transitions", "coverage", "noise", "action_noise", "min_return")
             if getattr(cfg, k, None) is not None
         ]
         if given:
@@ -110,6 +114,10 @@ def validate(cfg: ConvertConfig, task: TaskSpec) -> None:
                 f"--noise applies to the tasks with a noise level ({with_noise}), not to {task.name}"
             )
         task.make_env(noise=cfg.noise).close()  # the task validates its own level
+    if cfg.min_return is not None and task.demo_min_return is None:
+        raise ValueError(
+            f"--min_return applies to return-judged tasks with a floor (walker), not to {task.name}"
+        )
     if cfg.action_noise is not None and cfg.action_noise < 0:
         raise ValueError(f"--action_noise must be >= 0, got {cfg.action_noise}")
     if task.make_expert is None:
@@ -132,6 +140,8 @@ def convert(cfg: ConvertConfig) -> None:
     if cfg.noise is not None:
         options["noise"] = cfg.noise
     expert_kwargs = {} if cfg.action_noise is None else {"action_noise": cfg.action_noise}
+    if cfg.min_return is not None:
+        task = dataclasses.replace(task, demo_min_return=cfg.min_return)
     # LeRobot logs a long warning at import when torchcodec cannot load; it only matters for videos.
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     print(f"recording {task.name} expert demonstrations into {root} ...", flush=True)
@@ -150,11 +160,15 @@ def convert(cfg: ConvertConfig) -> None:
     except ExpertFailedError as e:
         raise CommandError(str(e)) from e
     opts = ", ".join(f"{k}={v}" for k, v in summary.options.items()) or "defaults"
-    success = (
-        f"  expert success rate: {summary.expert_success_rate:.3f} ({summary.attempts} attempts)\n"
-        if task.success_metric
-        else "  (the task has no success: every episode is kept)\n"
-    )
+    if task.success_metric:
+        success = f"  expert success rate: {summary.expert_success_rate:.3f} ({summary.attempts} attempts)\n"
+    elif task.demo_min_return is not None:
+        success = (
+            f"  kept {summary.n_episodes} of {summary.attempts} episodes (full length, return above "
+            f"{task.demo_min_return:g})\n"
+        )
+    else:
+        success = "  (the task has no success: every episode is kept)\n"
     print(
         f"wrote {summary.root}\n"
         f"  repo_id: {summary.repo_id}  ({opts}, seed {summary.seed})\n"
