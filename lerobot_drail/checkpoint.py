@@ -147,6 +147,23 @@ def run_to_resume(run_dir: Path, resume: bool) -> Path | None:
     return checkpoint
 
 
+def resolve_init_checkpoint(path: Path) -> tuple[Path, Path | None]:
+    """The pretrained_model folder and, where present, the training_state folder of `path`,
+    a checkpoint folder or a pretrained_model folder (see `TrainConfig.init_from`)."""
+    path = path.resolve()
+    if (path / PRETRAINED_MODEL).is_dir():
+        path = path / PRETRAINED_MODEL
+    if not (path / "model.safetensors").is_file():
+        raise FileNotFoundError(f"init_from={path} is neither a checkpoint nor a pretrained_model folder")
+    training_state = path.parent / TRAINING_STATE if path.name == PRETRAINED_MODEL else None
+    return path, training_state if training_state is not None and training_state.is_dir() else None
+
+
+def load_loop_tensors(training_state: Path) -> dict[str, torch.Tensor]:
+    """The training loop's tensors saved in a `training_state` folder."""
+    return load_file(str(training_state / "loop_tensors.safetensors"))
+
+
 def load_training_state(
     checkpoint: Path, optimizers: dict[str, torch.optim.Optimizer]
 ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
@@ -154,7 +171,7 @@ def load_training_state(
     training_state = checkpoint / TRAINING_STATE
     load_optimizer_state(optimizers, training_state)
     load_rng_state(training_state)
-    tensors = load_file(str(training_state / "loop_tensors.safetensors"))
+    tensors = load_loop_tensors(training_state)
     state = json.loads((training_state / "loop_state.json").read_text())
     return tensors, state
 

@@ -67,6 +67,10 @@ class TrainConfig:
     output_dir: str | None = None  # default: outputs/train/<date>/<time>_<task>_<method>
     job_name: str | None = None
     resume: bool = False
+    # Fine-tuning (PPO runs): a checkpoint folder (<run>/checkpoints/<steps>) or its
+    # pretrained_model folder whose policy, observation statistics and, for RL on the env
+    # reward, env-return statistics start this run; optimiser, schedule and counters start fresh.
+    init_from: str | None = None
     save_every_env_steps: int = 1_000_000
     torch_threads: int = 1
     # torch.compile the PPO minibatch loss (faster updates after ~20 s of compilation; needs a

@@ -110,6 +110,35 @@ def test_ppo_on_env_reward_learns_and_resumes_exactly(tmp_path):
     b = load_file(str(resumed.checkpoint / "pretrained_model" / "model.safetensors"))
     assert all(torch.equal(a[k], b[k]) for k in a)
 
+    # Fine-tuning starts from the run's policy and statistics; at a negligible learning rate
+    # only the statistics move.
+    tuned = train(
+        walker_config(
+            tmp_path / "tuned",
+            init_from=str(full.checkpoint),
+            total_env_steps=8 * 128,
+            **{"policy.optimizer_lr": 1e-12},
+        )
+    )
+    c = load_file(str(tuned.checkpoint / "pretrained_model" / "model.safetensors"))
+    for k in a:
+        if not k.startswith("obs_normalizer."):
+            torch.testing.assert_close(c[k], a[k], rtol=0, atol=1e-9)
+    assert c["obs_normalizer.count"].item() == pytest.approx(a["obs_normalizer.count"].item() + 8 * 128)
+    tuned_state = load_file(str(tuned.checkpoint / "training_state" / "loop_tensors.safetensors"))
+    full_state = load_file(str(full.checkpoint / "training_state" / "loop_tensors.safetensors"))
+    assert tuned_state["env_return.count"].item() == pytest.approx(
+        full_state["env_return.count"].item() + 8 * 128
+    )
+    with pytest.raises(ValueError, match="does not match"):
+        train(
+            walker_config(
+                tmp_path / "narrow", init_from=str(full.checkpoint), **{"policy.hidden_dims": "[32]"}
+            )
+        )
+    with pytest.raises(FileNotFoundError, match="neither a checkpoint"):
+        train(walker_config(tmp_path / "nowhere", init_from=str(tmp_path)))
+
     # The exported policy acts as the task's expert.
     dest = export_expert("walker", full.checkpoint, {"env_steps": full.env_steps}, dest=tmp_path / "expert")
     expert = get_task("walker").make_expert(path=dest)

@@ -190,6 +190,27 @@ def run_evaluation(
     )
 
 
+def _env_return_state(loop_tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    return {k.removeprefix("env_return."): v for k, v in loop_tensors.items() if k.startswith("env_return.")}
+
+
+def _init_from_checkpoint(cfg: TrainConfig, policy: PPOPolicy, env_return_normalizer: RunningMeanStd) -> None:
+    """Start from another run's policy (`cfg.init_from`)."""
+    pretrained, training_state = ckpt.resolve_init_checkpoint(Path(cfg.init_from))
+    source = PPOPolicy.from_pretrained(pretrained)
+    try:
+        policy.load_state_dict(source.state_dict())
+    except RuntimeError as err:
+        raise ValueError(
+            f"init_from={pretrained}: its policy does not match this run's policy config: {err}"
+        ) from err
+    if cfg.reward_model is None and training_state is not None:
+        env_return = _env_return_state(ckpt.load_loop_tensors(training_state))
+        if env_return:
+            env_return_normalizer.load_state_dict(env_return)
+    logger.info("initialised the policy from %s", pretrained)
+
+
 def train(cfg: TrainConfig) -> TrainResult:
     """Train a PPO policy against an adversarial reward model, or on the env reward when
     `cfg.reward_model` is None; returns the final checkpoint."""
@@ -228,9 +249,7 @@ def train(cfg: TrainConfig) -> TrainResult:
         tensors, state = ckpt.load_training_state(resume_from, optimizers)
         running_return.copy_(tensors["running_return"])
         if reward_model is None:
-            env_return_normalizer.load_state_dict(
-                {k.removeprefix("env_return."): v for k, v in tensors.items() if k.startswith("env_return.")}
-            )
+            env_return_normalizer.load_state_dict(_env_return_state(tensors))
         collector.load_state_dict(state["collector"])
         start_iteration, wall_offset, last_eval = (
             state["iteration"],
@@ -238,6 +257,8 @@ def train(cfg: TrainConfig) -> TrainResult:
             state.get("last_eval"),
         )
         logger.info("resuming %s from %s (iteration %d)", run_dir, resume_from.name, start_iteration)
+    elif cfg.init_from is not None:
+        _init_from_checkpoint(cfg, policy, env_return_normalizer)
     run_dir.mkdir(parents=True, exist_ok=True)
     metrics = ckpt.MetricsLog(
         run_dir / "metrics.jsonl", start_iteration * steps_per_iteration if resume_from else None

@@ -1,15 +1,15 @@
-"""Learning curves of a task judged by its return (CarRacing, Walker): report runs of
-`lerobot-drail-train` with same-protocol baselines.
+"""Learning curve of one `lerobot-drail-train` run, with same-protocol baselines.
 
-Reads the periodic and final evaluations (`eval_avg_sum_reward`) of each run's metrics.jsonl,
-x = env steps (adversarial runs) or epochs (offline runs), and evaluates with the run's own
-evaluation settings (`eval.n_episodes`, `eval.seed`, `eval.n_envs`): the untrained policy of
+Reads the periodic and final evaluations of the run's metrics.jsonl: the success rate for tasks
+judged by success (HandRotate, Maze, ...), the return otherwise (CarRacing, Walker);
+x = env steps (PPO runs) or epochs (offline runs). Evaluates, with the run's own evaluation
+settings (`eval.n_episodes`, `eval.seed`, `eval.n_envs`, `env_options`), the untrained policy of
 the config (same seed, same architecture) and a uniform random-action policy. Writes
 `<out>.{md,json,png}`.
 
     lerobot-drail-train --config_path=configs/car_racing/drail.yaml --total_env_steps=81920 \
         --eval.every_env_steps=16384 --eval.n_episodes=10 --output_dir=outputs/bench/car_racing_drail/seed1
-    python scripts/bench_return_learning.py --run outputs/bench/car_racing_drail/seed1 \
+    python scripts/bench_run_learning.py --run outputs/bench/car_racing_drail/seed1 \
         --out results/car_racing_drail_learning --title "DRAIL on CarRacing"
 """
 
@@ -25,16 +25,18 @@ from pathlib import Path
 
 import torch
 
+METRICS = {"return": "avg_sum_reward", "success": "pc_success"}  # name -> evaluation key
 
-def curve(metrics: Path, key: str) -> list[dict]:
+
+def curve(metrics: Path, key: str, metric: str) -> list[dict]:
     points = []
     for line in metrics.read_text().splitlines():
         record = json.loads(line)
-        if "eval_avg_sum_reward" in record:
+        if f"eval_{METRICS[metric]}" in record:
             points.append(
                 {
                     key: record[key],
-                    "return": record["eval_avg_sum_reward"],
+                    metric: record[f"eval_{METRICS[metric]}"],
                     "n_episodes": record["eval_n_episodes"],
                     "wall_time_s": record.get("wall_time_s"),
                     "final": bool(record.get("final", False)),
@@ -43,9 +45,9 @@ def curve(metrics: Path, key: str) -> list[dict]:
     return points
 
 
-def baselines(config_path: str, overrides: list[str]) -> dict[str, float]:
-    """Average return of the config's untrained policy and of uniform random actions, with the
-    config's evaluation settings."""
+def baselines(config_path: str, overrides: list[str], metric: str) -> dict[str, float]:
+    """`metric` (average return or success rate) of the config's untrained policy and of
+    uniform random actions, with the config's evaluation settings."""
     import draccus
     import numpy as np
 
@@ -68,9 +70,17 @@ def baselines(config_path: str, overrides: list[str]) -> dict[str, float]:
         stats = {"action": {k: torch.zeros(task.action_dim) for k in ("mean", "min", "max")}}
         stats["action"]["std"] = torch.ones(task.action_dim)
         policy, pre, post = configure_offline_policy(cfg, task, stats)
-    untrained = run_evaluation(policy, task, cfg, pre, post)["overall"]["avg_sum_reward"]
-    random_return = run_evaluation(UniformRandomPolicy(task), task, cfg)["overall"]["avg_sum_reward"]
-    return {"untrained": float(untrained), "uniform_random": float(np.float64(random_return))}
+    untrained = run_evaluation(policy, task, cfg, pre, post)["overall"][METRICS[metric]]
+    random_value = run_evaluation(UniformRandomPolicy(task), task, cfg)["overall"][METRICS[metric]]
+    return {"untrained": float(untrained), "uniform_random": float(np.float64(random_value))}
+
+
+def task_metric(config_path: Path) -> str:
+    """ "success" for tasks judged by success, else "return"."""
+    import lerobot_drail  # noqa: F401
+    from lerobot_drail.tasks import get_task
+
+    return "success" if get_task(json.loads(config_path.read_text())["task"]).success_metric else "return"
 
 
 def main() -> None:
@@ -88,23 +98,26 @@ def main() -> None:
     args = ap.parse_args()
     run, out = Path(args.run), Path(args.out)
     cache = Path(args.baselines) if args.baselines else None
+    pretrained = run / "checkpoints" / "last" / "pretrained_model"
+    if not pretrained.is_dir():
+        sys.exit(f"error: {run} has no checkpoint (expected {pretrained})")
+    metric = task_metric(pretrained / "train_config.json")
     if cache is not None and cache.is_file():
         base = json.loads(cache.read_text())
     else:
-        config = args.config or str(run / "checkpoints" / "last" / "pretrained_model" / "train_config.json")
-        base = baselines(config, args.overrides)
+        config = args.config or str(pretrained / "train_config.json")
+        base = baselines(config, args.overrides, metric)
         if cache is not None:
             cache.parent.mkdir(parents=True, exist_ok=True)
             cache.write_text(json.dumps(base, indent=2))
     if args.baselines_only:
         print(base)
         return
-    summary = json.loads(
-        (run / "checkpoints" / "last" / "pretrained_model" / "training_summary.json").read_text()
-    )
+    summary = json.loads((pretrained / "training_summary.json").read_text())
     offline = summary.get("env_steps", 0) == 0 and "epochs" in summary
     key = "epoch" if offline else "env_steps"
-    points = curve(run / "metrics.jsonl", key)
+    points = curve(run / "metrics.jsonl", key, metric)
+    unit = "success rate (%)" if metric == "success" else "return"
     machine = (
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}"
     )
@@ -114,6 +127,7 @@ def main() -> None:
         "train_command": summary.get("command"),
         "machine": machine,
         "x": key,
+        "metric": metric,
         "points": points,
         "baselines": base,
         "note": args.note,
@@ -128,17 +142,18 @@ def main() -> None:
         "",
         f"Report: `{data['command']}`",
         "",
-        f"Machine: {machine}, 1 torch thread, shared with other jobs. Each point: the average return "
-        f"of {n_eps} evaluation episodes (stochastic policy for PPO, env seeds 1000 + i), one seed.",
+        f"Machine: {machine}, 1 torch thread, shared with other jobs. Each point: the "
+        f"{'success rate' if metric == 'success' else 'average return'} over {n_eps} evaluation "
+        "episodes (the run's evaluation settings), one seed.",
         "",
-        f"| {key.replace('_', ' ')} | return | wall time (s) |",
+        f"| {key.replace('_', ' ')} | {unit} | wall time (s) |",
         "|---:|---:|---:|",
         f"| untrained policy (same protocol) | {base['untrained']:.1f} | |",
         f"| uniform random actions (same protocol) | {base['uniform_random']:.1f} | |",
     ]
     for p in points:
         wall = "" if p["wall_time_s"] is None else f"{p['wall_time_s']:.0f}"
-        lines.append(f"| {p[key]:,}{' (final)' if p['final'] else ''} | {p['return']:.1f} | {wall} |")
+        lines.append(f"| {p[key]:,}{' (final)' if p['final'] else ''} | {p[metric]:.1f} | {wall} |")
     if args.note:
         lines += ["", args.note]
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
@@ -149,11 +164,11 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot([p[key] for p in points], [p["return"] for p in points], "o-", color="k", label="trained")
+    ax.plot([p[key] for p in points], [p[metric] for p in points], "o-", color="k", label="trained")
     ax.axhline(base["untrained"], color="tab:orange", ls="--", label="untrained")
     ax.axhline(base["uniform_random"], color="tab:blue", ls=":", label="uniform random")
     ax.set_xlabel(key.replace("_", " "))
-    ax.set_ylabel("return")
+    ax.set_ylabel(unit)
     ax.set_title(args.title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
