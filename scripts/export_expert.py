@@ -9,7 +9,9 @@
 2. copies its policy to `lerobot_drail/experts/<task>/` with `expert_info.json` (the run, env
    steps, wall time, this evaluation) unless `--no_export`;
 3. writes `results/expert_<task>_training.{md,png,json}`: the run's return (or success) against
-   env steps and wall time, from its metrics.jsonl.
+   env steps and wall time, from its metrics.jsonl. A run started with `--init_from` (fine-tuning)
+   is reported after the run it started from, up to that checkpoint, with env steps and wall
+   time counted from the first run's start.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import yaml
 
 import lerobot_drail  # noqa: F401
 from lerobot_drail.evaluation import UniformRandomPolicy, evaluate_policy
@@ -45,6 +48,53 @@ def summarize(eval_info: dict) -> dict:
         "returns": [round(float(r), 4) for r in returns],
         "successes": [bool(e["success"]) for e in episodes],
     }
+
+
+class _TolerantLoader(yaml.SafeLoader):
+    """Reads the YAML train configs of older runs, whose enums carry Python tags."""
+
+
+_TolerantLoader.add_multi_constructor("tag:yaml.org,2002:python/", lambda loader, suffix, node: None)
+
+
+def _read_train_config(path: Path) -> dict:
+    text = path.read_text()
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:  # runs written before train_config.json was JSON
+        return yaml.load(text, Loader=_TolerantLoader)
+
+
+def training_stages(checkpoint: Path) -> list[dict]:
+    """The runs that trained `checkpoint`, first run first: for each, its command, the
+    checkpoint it ended at, its env steps and wall time, and its metrics records, with env
+    steps and wall time offset by the stages before it."""
+    summary = json.loads((checkpoint / "pretrained_model" / "training_summary.json").read_text())
+    train_config = _read_train_config(checkpoint / "pretrained_model" / "train_config.json")
+    stages = []
+    if train_config.get("init_from"):
+        source = Path(train_config["init_from"]).resolve()
+        stages = training_stages(source.parent if source.name == "pretrained_model" else source)
+    steps0 = sum(stage["env_steps"] for stage in stages)
+    wall0 = sum(stage["wall_time_s"] for stage in stages)
+    run = checkpoint.parent.parent
+    records = []
+    for line in (run / "metrics.jsonl").read_text().splitlines():
+        record = json.loads(line)
+        if record["env_steps"] <= summary["env_steps"]:
+            record["env_steps"] += steps0
+            if "wall_time_s" in record:
+                record["wall_time_s"] += wall0
+            records.append(record)
+    stage = {
+        "run": str(run),
+        "checkpoint": checkpoint.name,
+        "command": summary["command"],
+        "env_steps": summary["env_steps"],
+        "wall_time_s": summary["wall_time_s"],
+        "metrics": records,
+    }
+    return [*stages, stage]
 
 
 def main() -> None:
@@ -79,13 +129,19 @@ def main() -> None:
         ),
     }
     measured = {name: summarize(info) for name, info in runs.items()}
+    stages = training_stages(checkpoint)
     info = {
         "task": task.name,
         "run": str(args.run),
         "checkpoint": checkpoint.name,
-        "env_steps": summary["env_steps"],
-        "wall_time_s": summary["wall_time_s"],
+        "env_steps": sum(stage["env_steps"] for stage in stages),
+        "wall_time_s": sum(stage["wall_time_s"] for stage in stages),
         "train_command": summary["command"],
+        **(
+            {"init_chain": [{k: v for k, v in st.items() if k != "metrics"} for st in stages[:-1]]}
+            if len(stages) > 1
+            else {}
+        ),
         "evaluation": {
             "command": "python " + " ".join(sys.argv),
             "seeds": f"{args.seed}..{args.seed + args.episodes - 1}",
@@ -98,20 +154,24 @@ def main() -> None:
     if not args.no_export:
         print(f"exported to {export_expert(task.name, checkpoint, info)}")
 
-    metrics = [json.loads(line) for line in (args.run / "metrics.jsonl").read_text().splitlines()]
+    metrics = [record for stage in stages for record in stage["metrics"]]
     train = [m for m in metrics if "train_env_return" in m and m.get("train_env_return") is not None]
     evals = [m for m in metrics if "eval_avg_sum_reward" in m]
     key = "eval_pc_success" if task.success_metric else "eval_avg_sum_reward"
     out = Path("results") / f"expert_{task.name}_training"
     out.parent.mkdir(exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps({**info, "evals": evals}, indent=2))
-    _plot(out.with_suffix(".png"), task, train, evals, key)
+    _plot(out.with_suffix(".png"), task, train, evals, key, [st["env_steps"] for st in stages[:-1]])
     unit = "success rate (%)" if task.success_metric else "return"
     lines = [
         f"# {task.name} expert: PPO on the task reward",
         "",
-        f"Training: `{summary['command']}` ({summary['env_steps']:,} env steps, "
-        f"{summary['wall_time_s'] / 3600:.2f} h wall time on a shared 2-core machine).",
+        *[
+            f"Training{f' (stage {i + 1})' if len(stages) > 1 else ''}: `{st['command']}` "
+            f"({st['env_steps']:,} env steps to checkpoint {st['checkpoint']}, "
+            f"{st['wall_time_s'] / 3600:.2f} h wall time on a shared 2-core machine)."
+            for i, st in enumerate(stages)
+        ],
         f"Report: `{info['evaluation']['command']}`; machine {platform.machine()}, {os.cpu_count()} cores, "
         f"torch {torch.__version__}, 1 thread.",
         "",
@@ -125,7 +185,9 @@ def main() -> None:
             for name, m in measured.items()
         ],
         "",
-        f"Periodic evaluations during training ({unit}, trainer's settings):",
+        f"Periodic evaluations during training ({unit}, trainer's settings"
+        + ("; env steps and wall time count from the first stage" if len(stages) > 1 else "")
+        + "):",
         "",
         "| env steps | wall time (h) | value |",
         "|---:|---:|---:|",
@@ -142,7 +204,7 @@ def _wall(train: list[dict], env_steps: int) -> float:
     return (before[-1] if before else 0.0) / 3600
 
 
-def _plot(path: Path, task, train: list[dict], evals: list[dict], key: str) -> None:
+def _plot(path: Path, task, train: list[dict], evals: list[dict], key: str, stage_ends: list[int]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -160,6 +222,9 @@ def _plot(path: Path, task, train: list[dict], evals: list[dict], key: str) -> N
         )
         if evals:
             ax.plot([x_of(m) for m in evals], [m[key] for m in evals], "o-", label="evaluation")
+        for end in np.cumsum(stage_ends):
+            x = end / 1e6 if ax is axes[0] else _wall(train, int(end))
+            ax.axvline(x, color="gray", ls=":", lw=1, label="next stage (init_from) starts")
         ax.set_xlabel(label)
         ax.set_ylabel("success rate (%)" if task.success_metric else "return")
         ax.grid(alpha=0.3)

@@ -57,11 +57,15 @@ class PolicyExpert:
         """One line for dataset cards: how the expert was trained and what it measured."""
         if not self.info:
             return f"a PPO policy loaded from {self.folder.name}/"
+        from lerobot_drail.tasks.registry import get_task  # the tasks import this module
+
         ev = self.info["evaluation"]["expert"]
+        scored = f"return {ev['return_mean']:.1f} ± {ev['return_std']:.1f}"
+        if get_task(self.info["task"]).success_metric:
+            scored += f" and success {ev['pc_success']:.1f} %"
         return (
             f"a PPO policy trained for {self.info['env_steps']:,} env steps on the task reward; "
-            f"over {ev['n_episodes']} seeded evaluation episodes it scored return "
-            f"{ev['return_mean']:.1f} ± {ev['return_std']:.1f} and success {ev['pc_success']:.1f} %"
+            f"over {ev['n_episodes']} seeded evaluation episodes it scored {scored}"
         )
 
     def reset(self, env: Any, obs: np.ndarray) -> None:
