@@ -197,13 +197,19 @@ def _env_return_state(loop_tensors: dict[str, torch.Tensor]) -> dict[str, torch.
 def _init_from_checkpoint(cfg: TrainConfig, policy: PPOPolicy, env_return_normalizer: RunningMeanStd) -> None:
     """Start from another run's policy (`cfg.init_from`)."""
     pretrained, training_state = ckpt.resolve_init_checkpoint(Path(cfg.init_from))
-    source = PPOPolicy.from_pretrained(pretrained)
-    try:
-        policy.load_state_dict(source.state_dict())
-    except RuntimeError as err:
+    source = PPOPolicy.from_pretrained(pretrained).state_dict()
+    ours = policy.state_dict()
+    mismatched = [
+        f"{k} {tuple(source[k].shape) if k in source else 'missing'} vs {tuple(v.shape)}"
+        for k, v in ours.items()
+        if k not in source or source[k].shape != v.shape
+    ]
+    if mismatched or set(source) - set(ours):
         raise ValueError(
-            f"init_from={pretrained}: its policy does not match this run's policy config: {err}"
-        ) from err
+            f"init_from={pretrained}: its policy does not match this run's policy config "
+            f"(hidden_dims, observation or action shape): {'; '.join(mismatched[:3]) or 'extra parameters'}"
+        )
+    policy.load_state_dict(source)
     if cfg.reward_model is None and training_state is not None:
         env_return = _env_return_state(ckpt.load_loop_tensors(training_state))
         if env_return:
