@@ -173,7 +173,7 @@ def report(
         "",
         f"Machine: {machine}. Each point: 100 evaluation "
         "episodes (stochastic policy, frozen statistics, eval seeds from 1000, the task's training "
-        "setting: all 26 cells for Maze, noise 1.50 for Fetch), mean +- std over seeds.",
+        "setting: all 26 cells for Maze, noise 1.50 for Fetch and HandRotate), mean +- std over seeds.",
         "",
         "| env steps | success rate (%) | seeds | per seed | mean wall time (s) |",
         "|---:|---:|---:|---|---:|",
