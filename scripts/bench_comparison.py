@@ -7,6 +7,11 @@ command is repeated, so the benchmark can be continued across sittings. Writes t
 success rates (final 100-episode evaluation, mean +- std over seeds) in the paper's table
 layout, a plot of every method's learning curve, and the JSON behind both.
 
+Run folders are not kept with the project, so the JSON of the previous report (`<out>.json`)
+carries the finished runs forward: a seed with a final evaluation there is neither rerun nor
+dropped from the table when its folder is gone (a folder's own result takes precedence).
+`--fresh` ignores the previous report.
+
     python scripts/bench_comparison.py --task maze --seeds 1 2 3 --total_env_steps 5000000
     python scripts/bench_comparison.py --task maze --report_only   # table and plot from the runs
 """
@@ -64,19 +69,51 @@ def mean_std(values: list[float]) -> tuple[float, float]:
     return statistics.fmean(values), statistics.pstdev(values) if len(values) > 1 else 0.0
 
 
-def report(args: argparse.Namespace, command: str) -> None:
-    runs, out = Path(args.runs), Path(args.out)
+def previous_results(args: argparse.Namespace) -> dict[str, dict]:
+    """Per method, {"final_per_seed": {seed: value}, "curves": {seed: curve}} of the previous
+    report with the same task and budget (empty with --fresh or when there is none)."""
+    path = Path(args.out).with_suffix(".json")
+    if args.fresh or not path.exists():
+        return {}
+    earlier = json.loads(path.read_text())
+    if earlier.get("task") != args.task or earlier.get("online_env_steps") != args.total_env_steps:
+        return {}
+    return {
+        method: {
+            key: {int(seed): value for seed, value in data.get(key, {}).items()}
+            for key in ("final_per_seed", "curves")
+        }
+        for method, data in earlier.get("methods", {}).items()
+    }
+
+
+def collect(args: argparse.Namespace) -> dict[str, dict]:
+    """Final evaluations and curves of every method and seed: the run folders, else the previous
+    report; `carried` lists the seeds taken from the previous report."""
+    earlier = previous_results(args)
     methods = {}
     for method in args.methods:
-        folder = runs / f"{args.task}_{method}"
-        finals = {s: final_eval(run_dir(folder, s) / "metrics.jsonl") for s in args.seeds}
-        done = {s: v for s, v in finals.items() if v is not None}
-        curves = (
-            {}
-            if method in OFFLINE
-            else {s: online_curve(run_dir(folder, s) / "metrics.jsonl") for s in args.seeds}
-        )
-        methods[method] = {"final_per_seed": done, "curves": {s: c for s, c in curves.items() if c}}
+        folder = Path(args.runs) / f"{args.task}_{method}"
+        old = earlier.get(method, {"final_per_seed": {}, "curves": {}})
+        done, curves, carried = {}, {}, []
+        for seed in args.seeds:
+            metrics = run_dir(folder, seed) / "metrics.jsonl"
+            final = final_eval(metrics)
+            curve = [] if method in OFFLINE else online_curve(metrics)
+            if final is None and seed in old["final_per_seed"]:
+                final, curve = old["final_per_seed"][seed], old["curves"].get(seed, [])
+                carried.append(seed)
+            if final is not None:
+                done[seed] = final
+            if curve:
+                curves[seed] = curve
+        methods[method] = {"final_per_seed": done, "curves": curves, "carried": carried}
+    return methods
+
+
+def report(args: argparse.Namespace, command: str) -> None:
+    out = Path(args.out)
+    methods = collect(args)
     baseline = untrained_baseline(f"configs/{args.task}/drail.yaml", args.seeds)
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -133,6 +170,12 @@ def report(args: argparse.Namespace, command: str) -> None:
         per_seed = methods[m]["final_per_seed"]
         text = ", ".join(f"seed {s}: {v:.0f}" for s, v in per_seed.items()) or "none finished"
         lines.append(f"- {LABELS[m]}: {text}")
+    carried = [f"{LABELS[m]} seed {s}" for m in args.methods for s in methods[m]["carried"]]
+    if carried:
+        lines += [
+            "",
+            f"Carried over from the previous report (run folders not present): {', '.join(carried)}.",
+        ]
     if args.note:
         lines += ["", args.note]
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
@@ -204,12 +247,14 @@ def main() -> None:
     ap.add_argument("--out", default=None, help="default: results/<task>_comparison")
     ap.add_argument("--note", default="", help="a sentence added under the table")
     ap.add_argument("--report_only", action="store_true")
+    ap.add_argument("--fresh", action="store_true", help="ignore the previous report's finished runs")
     ap.add_argument("extra", nargs="*", help="extra lerobot-drail-train overrides for every run")
     args = ap.parse_args()
     args.out = args.out or f"results/{args.task}_comparison"
     command = "python " + shlex.join(sys.argv)
     if not args.report_only:
         jobs = {}
+        finished = collect(args)
         # Seed-major order, so every method gets a first seed before any gets a third; the
         # diffusion policy (hours of denoiser training and a 1000-step sampler) goes last.
         slow = [m for m in args.methods if m == "diffusion_mlp"]
@@ -217,7 +262,7 @@ def main() -> None:
         order += [(s, m) for s in args.seeds for m in slow]
         for seed, method in order:
             folder = Path(args.runs) / f"{args.task}_{method}"
-            if final_eval(run_dir(folder, seed) / "metrics.jsonl") is not None:
+            if seed in finished[method]["final_per_seed"]:
                 continue
             config = f"configs/{args.task}/{method}.yaml"
             budget = (None, None) if method in OFFLINE else (args.total_env_steps, args.eval_every)

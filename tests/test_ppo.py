@@ -104,3 +104,33 @@ def test_bad_config_is_rejected():
         make_policy(hidden_dims=[])
     with pytest.raises(ValueError):
         PPOHyperparameters(n_envs=3, n_steps=5, n_minibatches=4)
+
+
+def _random_rollout(policy: PPOPolicy, n_steps: int = 16, n_envs: int = 4):
+    from lerobot_drail.rl.rollout import Rollout
+
+    rollout = Rollout.allocate(n_steps, n_envs, 6, 2)
+    rollout.obs.normal_()
+    with torch.no_grad():
+        mean, values = policy.forward_normalized(rollout.flat("obs"))
+        actions = mean + torch.randn_like(mean) * policy.log_std.exp()
+        rollout.actions.copy_(actions.view(n_steps, n_envs, 2))
+        rollout.log_probs.copy_(policy.log_prob(mean, actions).view(n_steps, n_envs))
+        rollout.values.copy_(values.view(n_steps, n_envs))
+    rollout.rewards.normal_()
+    return rollout
+
+
+@pytest.mark.parametrize(("target_kl", "expected_epochs"), [(None, 4), (1e-12, 1)])
+def test_target_kl_stops_the_update_early(target_kl, expected_epochs):
+    from lerobot_drail.rl.ppo import ppo_update
+
+    torch.manual_seed(0)
+    policy = make_policy()
+    hp = PPOHyperparameters(n_envs=4, n_steps=16, n_epochs=4, n_minibatches=2, target_kl=target_kl)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=1e-2)
+    stats = ppo_update(policy, optimizer, _random_rollout(policy), hp)
+    assert stats["epochs"] == expected_epochs
+    assert stats["minibatch_kl"] > 0
+    with pytest.raises(ValueError, match="target_kl"):
+        PPOHyperparameters(target_kl=0.0)

@@ -33,8 +33,13 @@ class PPOHyperparameters:
     # of the discounted return, then clip to +-env_reward_clip (CleanRL's NormalizeReward).
     normalize_env_reward: bool = True
     env_reward_clip: float | None = 10.0
+    # Stop an update's remaining epochs once the mean minibatch KL to the rollout policy of an
+    # epoch exceeds this (CleanRL's target_kl); None runs every epoch.
+    target_kl: float | None = None
 
     def __post_init__(self) -> None:
+        if self.target_kl is not None and not self.target_kl > 0:
+            raise ValueError(f"ppo.target_kl must be positive or null, got {self.target_kl}")
         for name in ("n_envs", "n_steps", "n_epochs", "n_minibatches"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"ppo.{name} must be positive, got {getattr(self, name)}")
@@ -104,8 +109,9 @@ def ppo_loss(
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Clipped surrogate + (clipped) value loss - entropy bonus for one minibatch.
 
-    Only the loss terms are returned as statistics: the update loop is dominated by per-op
-    overhead, so diagnostics are computed once after the update (`update_diagnostics`)."""
+    Only the loss terms and the minibatch KL (for `target_kl`) are returned as statistics: the
+    update loop is dominated by per-op overhead, so diagnostics are computed once after the
+    update (`update_diagnostics`)."""
     mean, values = policy.forward_normalized(obs)
     log_probs = policy.log_prob(mean, actions)
     log_ratio = log_probs - old_log_probs
@@ -120,7 +126,12 @@ def ppo_loss(
         value_loss = 0.5 * (values - returns).square().mean()
     entropy = policy.entropy()
     loss = policy_loss + hp.value_coef * value_loss - hp.entropy_coef * entropy
-    return loss, {"policy_loss": policy_loss.detach(), "value_loss": value_loss.detach()}
+    minibatch_kl = ((ratio - 1) - log_ratio).mean()
+    return loss, {
+        "policy_loss": policy_loss.detach(),
+        "value_loss": value_loss.detach(),
+        "minibatch_kl": minibatch_kl.detach(),
+    }
 
 
 def ppo_update(
@@ -130,7 +141,8 @@ def ppo_update(
     hp: PPOHyperparameters,
     loss_fn: Callable[..., tuple[torch.Tensor, dict[str, torch.Tensor]]] = ppo_loss,
 ) -> dict[str, float]:
-    """GAE on the rollout's (relabelled) rewards, then n_epochs x n_minibatches PPO steps.
+    """GAE on the rollout's (relabelled) rewards, then n_epochs x n_minibatches PPO steps
+    (fewer epochs when `hp.target_kl` stops the update early; `epochs` reports how many ran).
 
     `loss_fn` is `ppo_loss` or a compiled version of it (`torch.compile(ppo_loss)`)."""
     advantages, returns = compute_gae(
@@ -164,7 +176,10 @@ def ppo_update(
     widths = [c.shape[1] for c in columns]
     table = torch.cat(columns, dim=1)
     totals: dict[str, torch.Tensor] = {}
+    epochs = 0
     for _ in range(hp.n_epochs):
+        epochs += 1
+        epoch_kl = totals.get("minibatch_kl", 0.0)
         order = torch.randperm(batch)
         shuffled = table[order]
         for start in range(0, batch, minibatch):
@@ -181,9 +196,13 @@ def ppo_update(
             optimizer.step()
             for key, value in stats.items():
                 totals[key] = totals.get(key, 0.0) + value
-    n_updates = hp.n_epochs * hp.n_minibatches
+        if hp.target_kl is not None:
+            epoch_kl = float(totals["minibatch_kl"] - epoch_kl) / hp.n_minibatches
+            if epoch_kl > hp.target_kl:
+                break
+    n_updates = epochs * hp.n_minibatches
     stats = {key: float(value) / n_updates for key, value in totals.items()}
-    return stats | update_diagnostics(policy, obs, actions, old_log_probs, hp.clip_range)
+    return stats | {"epochs": epochs} | update_diagnostics(policy, obs, actions, old_log_probs, hp.clip_range)
 
 
 @torch.no_grad()
