@@ -33,7 +33,7 @@ def test_registry():
         "ant",
     )
     assert TASK.success_metric and TASK.make_expert is not None and TASK.default_transitions == 10000
-    assert TASK.record_options == {"noise": 0.0} and TASK.train_options == {"noise": 0.03}
+    assert TASK.record_options == {"noise": 0.0} and TASK.train_options == {"noise": 0.03, "ctrl_cost": CTRL_COST}
     assert len(set(TASK.obs_names)) == TASK.obs_dim and TASK.obs_names[-2:] == ("goal_rel_x", "goal_rel_y")
     env = TASK.make_env(**TASK.train_options)
     assert env.observation_space.shape == (107,) and env.action_space.shape == (8,)
@@ -113,8 +113,9 @@ def test_success_terminates_and_timeout_truncates():
         assert not terminated and not info["is_success"] and truncated == (t == 49)
 
 
-def test_reward_is_progress_toward_the_goal():
-    env = AntReachEnv()
+@pytest.mark.parametrize("ctrl_cost", [CTRL_COST, 0.005])
+def test_reward_is_progress_toward_the_goal(ctrl_cost):
+    env = AntReachEnv(ctrl_cost=ctrl_cost)
     rewards = {}
     action = np.full(8, 0.5)
     for sign in (1.0, -1.0):
@@ -126,10 +127,12 @@ def test_reward_is_progress_toward_the_goal():
         before = env.distance()
         _, rewards[sign], *_ = env.step(action)
         after = env.distance()
-        expected = (before - after) / 0.1 - CTRL_COST * action @ action
+        expected = (before - after) / 0.1 - ctrl_cost * action @ action
         assert rewards[sign] == pytest.approx(expected)
         assert sign * (before - after) > 0.05
     assert rewards[1.0] > 0 > rewards[-1.0]
+    with pytest.raises(ValueError, match="ctrl_cost"):
+        AntReachEnv(ctrl_cost=-1.0)
 
 
 def test_get_set_state_continues_exactly():

@@ -28,8 +28,9 @@ hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3.
 
 Reward (dense, for training an RL expert): with d the torso-to-goal distance before and after
 the step and dt = 0.1 s,
-``r = (d_before - d_after) / dt - 0.05 |a|^2 + 10 [success]``:
-speed toward the goal in m/s, a small control cost and a bonus on reaching the goal.
+``r = (d_before - d_after) / dt - c |a|^2 + 10 [success]``:
+speed toward the goal in m/s, a control cost (option `ctrl_cost`, c = 0.05 by default) and a
+bonus on reaching the goal.
 """
 
 from __future__ import annotations
@@ -107,8 +108,11 @@ def check_noise(noise: float) -> float:
 class AntReachEnv(TaskEnv):
     """AntReach on gymnasium's `Ant-v5` simulation with the paper's protocol (see the module)."""
 
-    def __init__(self, noise: float = 0.0, render_mode: str | None = None):
+    def __init__(self, noise: float = 0.0, ctrl_cost: float = CTRL_COST, render_mode: str | None = None):
         self.noise = check_noise(noise)
+        self.ctrl_cost = float(ctrl_cost)
+        if not (np.isfinite(self.ctrl_cost) and self.ctrl_cost >= 0):
+            raise ValueError(f"ctrl_cost must be a finite number >= 0, got {ctrl_cost}")
         super().__init__(HORIZON, DESCRIPTION, render_mode)
         # Only the simulation, initial pose and renderer of AntEnv are used: its reward,
         # observation, reset noise and health check are replaced.
@@ -158,7 +162,9 @@ class AntReachEnv(TaskEnv):
         self.ant.do_simulation(action, FRAME_SKIP)
         after = self.distance()
         success = after < SUCCESS_DISTANCE
-        reward = (before - after) / self.dt - CTRL_COST * float(action @ action) + SUCCESS_BONUS * success
+        reward = (
+            (before - after) / self.dt - self.ctrl_cost * float(action @ action) + SUCCESS_BONUS * success
+        )
         return self._observe(), reward, success, success
 
     def render(self):
@@ -199,7 +205,7 @@ ANT_REACH = register_task(
         success_metric=True,
         # The paper records demonstrations without noise and trains at 0.03.
         record_options={"noise": 0.0},
-        train_options={"noise": 0.03},
+        train_options={"noise": 0.03, "ctrl_cost": CTRL_COST},
         default_transitions=10000,
         dataset_card="ant_reach.md",
     )
