@@ -116,7 +116,16 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
             data = preprocessor({OBS_STATE: expert.obs, ACTION: expert.actions})
             obs, actions = data[OBS_STATE], data[ACTION]
     preset = cfg.policy.get_optimizer_preset()
-    optimizer = preset.build(policy.get_optim_params())
+    # The preset's Adam, fused: its per-parameter loop is most of a step on the CPU otherwise
+    # (the denoiser's timestep tables are 85 % of its parameters).
+    optimizer = torch.optim.Adam(
+        policy.get_optim_params(),
+        lr=preset.lr,
+        betas=preset.betas,
+        eps=preset.eps,
+        weight_decay=preset.weight_decay,
+        fused=True,
+    )
     optimizers = {"policy": optimizer}
     n = len(expert)
     steps_per_epoch = math.ceil(n / cfg.batch_size)
@@ -177,7 +186,7 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
                 loss, info = policy.forward({obs_key: obs[idx], ACTION: actions[idx]})
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), preset.grad_clip_norm)
+                grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), preset.grad_clip_norm, foreach=True)
                 optimizer.step()
                 loss_sum += loss.item()
                 grad_norm_sum += grad_norm.item()

@@ -1,0 +1,103 @@
+"""How an AntReach policy moves: success, final distance and flips, by goal direction.
+
+    python scripts/ant_gait_check.py --checkpoint outputs/experts/ant_reach/seed1/checkpoints/last
+
+Runs `--episodes` seeded episodes (seeds from `--seed`) with the policy's mean action at the
+demonstration noise level and reports, overall and per 30-degree bin of the goal angle, the
+success rate, the final torso-to-goal distance and the share of episodes in which the torso
+turned upside down (the z component of its up axis fell below 0): a fast policy can reach the
+goal by tumbling rather than walking.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lerobot_drail.experts import PolicyExpert
+from lerobot_drail.tasks.ant import AntReachEnv
+
+
+def torso_up_z(quaternion: np.ndarray) -> float:
+    """z component of the torso's local z axis for a (w, x, y, z) quaternion."""
+    _, x, y, _ = quaternion
+    return float(1.0 - 2.0 * (x * x + y * y))
+
+
+def check(policy_folder: Path, episodes: int, seed: int, noise: float) -> dict:
+    expert = PolicyExpert("ant_reach", path=policy_folder)
+    env = AntReachEnv(noise=noise)
+    rows = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        angle = float(np.degrees(np.arctan2(env.goal[1], env.goal[0])))
+        lowest_up, steps, success = 1.0, 0, False
+        while True:
+            obs, _, success, truncated, _ = env.step(expert.act(obs))
+            steps += 1
+            lowest_up = min(lowest_up, torso_up_z(env.data.qpos[3:7]))
+            if success or truncated:
+                break
+        rows.append(
+            {
+                "angle": angle,
+                "success": bool(success),
+                "distance": env.distance(),
+                "flipped": lowest_up < 0,
+                "steps": steps,
+            }
+        )
+    env.close()
+
+    def stats(selected: list[dict]) -> dict:
+        return {
+            "n": len(selected),
+            "pc_success": 100 * float(np.mean([r["success"] for r in selected])),
+            "final_distance": float(np.mean([r["distance"] for r in selected])),
+            "pc_flipped": 100 * float(np.mean([r["flipped"] for r in selected])),
+        }
+
+    bins = {}
+    for low in range(0, 180, 30):
+        selected = [r for r in rows if low <= r["angle"] < low + 30]
+        if selected:
+            bins[f"{low}-{low + 30}"] = stats(selected)
+    return {"overall": stats(rows), "by_goal_angle_deg": bins}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", required=True, type=Path, help="a checkpoint folder or an expert folder")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=5000)
+    ap.add_argument("--noise", type=float, default=0.0)
+    ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    args = ap.parse_args()
+    folder = (
+        args.checkpoint / "pretrained_model"
+        if (args.checkpoint / "pretrained_model").is_dir()
+        else args.checkpoint
+    )
+    if not (folder / "model.safetensors").is_file():
+        raise SystemExit(f"error: no policy (model.safetensors) in {folder}")
+    torch.set_num_threads(1)
+    result = check(folder, args.episodes, args.seed, args.noise)
+    print(
+        f"{args.checkpoint}: {args.episodes} episodes from seed {args.seed}, noise {args.noise}, mean action"
+    )
+    print("| goal angle (deg) | episodes | success (%) | final distance (m) | flipped (%) |")
+    print("|---|---:|---:|---:|---:|")
+    for name, s in [("all", result["overall"]), *result["by_goal_angle_deg"].items()]:
+        print(
+            f"| {name} | {s['n']} | {s['pc_success']:.0f} | {s['final_distance']:.2f} | {s['pc_flipped']:.0f} |"
+        )
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
