@@ -22,12 +22,6 @@ from lerobot_drail.experts import PolicyExpert
 from lerobot_drail.tasks.ant import AntReachEnv
 
 
-def torso_up_z(quaternion: np.ndarray) -> float:
-    """z component of the torso's local z axis for a (w, x, y, z) quaternion."""
-    _, x, y, _ = quaternion
-    return float(1.0 - 2.0 * (x * x + y * y))
-
-
 def check(policy_folder: Path, episodes: int, seed: int, noise: float) -> dict:
     expert = PolicyExpert("ant_reach", path=policy_folder)
     env = AntReachEnv(noise=noise)
@@ -39,7 +33,7 @@ def check(policy_folder: Path, episodes: int, seed: int, noise: float) -> dict:
         while True:
             obs, _, success, truncated, _ = env.step(expert.act(obs))
             steps += 1
-            lowest_up = min(lowest_up, torso_up_z(env.data.qpos[3:7]))
+            lowest_up = min(lowest_up, env.torso_up_z())
             if success or truncated:
                 break
         rows.append(

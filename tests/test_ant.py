@@ -33,7 +33,11 @@ def test_registry():
         "ant",
     )
     assert TASK.success_metric and TASK.make_expert is not None and TASK.default_transitions == 10000
-    assert TASK.record_options == {"noise": 0.0} and TASK.train_options == {"noise": 0.03, "ctrl_cost": CTRL_COST}
+    assert TASK.record_options == {"noise": 0.0} and TASK.train_options == {
+        "noise": 0.03,
+        "ctrl_cost": CTRL_COST,
+        "flip_termination": False,
+    }
     assert len(set(TASK.obs_names)) == TASK.obs_dim and TASK.obs_names[-2:] == ("goal_rel_x", "goal_rel_y")
     env = TASK.make_env(**TASK.train_options)
     assert env.observation_space.shape == (107,) and env.action_space.shape == (8,)
@@ -174,3 +178,16 @@ def test_dataset_card_fills():
     body = card.split("---", 2)[2].split("## Regenerate")[0]
     assert "{" not in body and "Noise level 0.0" in card and "(107)" in card
     assert ", ".join(TASK.obs_names) in card and "--task=ant_reach" in card
+
+
+@pytest.mark.parametrize("flip_termination", [False, True])
+def test_flip_termination_ends_an_upside_down_episode(flip_termination):
+    env = AntReachEnv(flip_termination=flip_termination)
+    env.reset(seed=0)
+    assert env.torso_up_z() == pytest.approx(1.0)
+    qpos = env.data.qpos.copy()
+    qpos[3:7] = [0.0, 1.0, 0.0, 0.0]  # half a turn about x: upside down
+    env.ant.set_state(qpos, np.zeros(env.model.nv))
+    assert env.torso_up_z() == pytest.approx(-1.0)
+    _, _, terminated, truncated, info = env.step(np.zeros(8))
+    assert terminated == flip_termination and not truncated and not info["is_success"]

@@ -30,7 +30,9 @@ Reward (dense, for training an RL expert): with d the torso-to-goal distance bef
 the step and dt = 0.1 s,
 ``r = (d_before - d_after) / dt - c |a|^2 + 10 [success]``:
 speed toward the goal in m/s, a control cost (option `ctrl_cost`, c = 0.05 by default) and a
-bonus on reaching the goal.
+bonus on reaching the goal. Option `flip_termination` (off by default) also ends an episode
+once the torso is upside down (the z component of its up axis below 0), for training an expert
+that walks rather than tumbles; it is not part of the paper's protocol.
 """
 
 from __future__ import annotations
@@ -108,8 +110,15 @@ def check_noise(noise: float) -> float:
 class AntReachEnv(TaskEnv):
     """AntReach on gymnasium's `Ant-v5` simulation with the paper's protocol (see the module)."""
 
-    def __init__(self, noise: float = 0.0, ctrl_cost: float = CTRL_COST, render_mode: str | None = None):
+    def __init__(
+        self,
+        noise: float = 0.0,
+        ctrl_cost: float = CTRL_COST,
+        flip_termination: bool = False,
+        render_mode: str | None = None,
+    ):
         self.noise = check_noise(noise)
+        self.flip_termination = bool(flip_termination)
         self.ctrl_cost = float(ctrl_cost)
         if not (np.isfinite(self.ctrl_cost) and self.ctrl_cost >= 0):
             raise ValueError(f"ctrl_cost must be a finite number >= 0, got {ctrl_cost}")
@@ -139,6 +148,11 @@ class AntReachEnv(TaskEnv):
         q = self.data.qpos
         return float(np.hypot(self.goal[0] - q[0], self.goal[1] - q[1]))
 
+    def torso_up_z(self) -> float:
+        """z component of the torso's up axis: 1 upright, below 0 upside down."""
+        _, x, y, _ = self.data.qpos[3:7]
+        return float(1.0 - 2.0 * (x * x + y * y))
+
     def _observe(self) -> np.ndarray:
         obs, data = self._obs, self.data
         obs[0:13] = data.qpos[2:]
@@ -165,7 +179,8 @@ class AntReachEnv(TaskEnv):
         reward = (
             (before - after) / self.dt - self.ctrl_cost * float(action @ action) + SUCCESS_BONUS * success
         )
-        return self._observe(), reward, success, success
+        terminated = success or (self.flip_termination and self.torso_up_z() < 0.0)
+        return self._observe(), reward, success, terminated
 
     def render(self):
         # The goal is not part of the model: draw it as a marker (cleared after every frame).
@@ -205,7 +220,7 @@ ANT_REACH = register_task(
         success_metric=True,
         # The paper records demonstrations without noise and trains at 0.03.
         record_options={"noise": 0.0},
-        train_options={"noise": 0.03, "ctrl_cost": CTRL_COST},
+        train_options={"noise": 0.03, "ctrl_cost": CTRL_COST, "flip_termination": False},
         default_transitions=10000,
         dataset_card="ant_reach.md",
     )
