@@ -27,6 +27,7 @@ from lerobot_drail.policies.bc.configuration_bc import BCConfig
 from lerobot_drail.policies.bc.modeling_bc import BCPolicy
 from lerobot_drail.policies.diffusion_mlp.configuration_diffusion_mlp import DiffusionMLPConfig
 from lerobot_drail.policies.diffusion_mlp.modeling_diffusion_mlp import DiffusionMLPPolicy
+from lerobot_drail.rl.offline import build_optimizer
 
 FEATURES = {
     "input_features": {"observation.state": PolicyFeature(FeatureType.STATE, (6,))},
@@ -36,17 +37,9 @@ BATCH = 128
 
 
 def make_optimizer(policy, kind: str) -> torch.optim.Optimizer:
-    preset = policy.config.get_optimizer_preset()
     if kind == "preset":
-        return preset.build(policy.get_optim_params())
-    return torch.optim.Adam(
-        policy.get_optim_params(),
-        lr=preset.lr,
-        betas=preset.betas,
-        eps=preset.eps,
-        weight_decay=preset.weight_decay,
-        fused=True,
-    )
+        return policy.config.get_optimizer_preset().build(policy.get_optim_params())
+    return build_optimizer(policy)
 
 
 def steps_per_s(policy, optimizer: torch.optim.Optimizer, batch: dict, steps: int) -> float:

@@ -78,6 +78,21 @@ def configure_offline_policy(
     return policy, preprocessor, postprocessor
 
 
+def build_optimizer(policy: PreTrainedPolicy) -> torch.optim.Adam:
+    """The policy's preset Adam (`config.get_optimizer_preset()`), fused: LeRobot's
+    `AdamConfig.build` loops over the parameters, which is most of a step on the CPU for the
+    diffusion policy (its timestep tables are 85 % of its parameters)."""
+    preset = policy.config.get_optimizer_preset()
+    return torch.optim.Adam(
+        policy.get_optim_params(),
+        lr=preset.lr,
+        betas=preset.betas,
+        eps=preset.eps,
+        weight_decay=preset.weight_decay,
+        fused=True,
+    )
+
+
 def train_offline(cfg: TrainConfig) -> TrainResult:
     """Train a bc / diffusion_mlp policy on the expert dataset; returns the final checkpoint."""
     cfg.resolve_paths()
@@ -116,16 +131,7 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
             data = preprocessor({OBS_STATE: expert.obs, ACTION: expert.actions})
             obs, actions = data[OBS_STATE], data[ACTION]
     preset = cfg.policy.get_optimizer_preset()
-    # The preset's Adam, fused: its per-parameter loop is most of a step on the CPU otherwise
-    # (the denoiser's timestep tables are 85 % of its parameters).
-    optimizer = torch.optim.Adam(
-        policy.get_optim_params(),
-        lr=preset.lr,
-        betas=preset.betas,
-        eps=preset.eps,
-        weight_decay=preset.weight_decay,
-        fused=True,
-    )
+    optimizer = build_optimizer(policy)
     optimizers = {"policy": optimizer}
     n = len(expert)
     steps_per_epoch = math.ceil(n / cfg.batch_size)
@@ -186,7 +192,9 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
                 loss, info = policy.forward({obs_key: obs[idx], ACTION: actions[idx]})
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), preset.grad_clip_norm, foreach=True)
+                grad_norm = torch.nn.utils.clip_grad_norm_(
+                    policy.parameters(), preset.grad_clip_norm, foreach=True
+                )
                 optimizer.step()
                 loss_sum += loss.item()
                 grad_norm_sum += grad_norm.item()
