@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from lerobot_drail.checkpoint import resolve_init_checkpoint
 from lerobot_drail.experts import PolicyExpert
 from lerobot_drail.tasks.ant import AntReachEnv
 
@@ -71,13 +72,10 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=0.0)
     ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     args = ap.parse_args()
-    folder = (
-        args.checkpoint / "pretrained_model"
-        if (args.checkpoint / "pretrained_model").is_dir()
-        else args.checkpoint
-    )
-    if not (folder / "model.safetensors").is_file():
-        raise SystemExit(f"error: no policy (model.safetensors) in {folder}")
+    try:
+        folder, _ = resolve_init_checkpoint(args.checkpoint)
+    except FileNotFoundError:
+        raise SystemExit(f"error: no policy (model.safetensors) in {args.checkpoint}") from None
     torch.set_num_threads(1)
     result = check(folder, args.episodes, args.seed, args.noise)
     print(
