@@ -6,13 +6,15 @@ Runs `--episodes` seeded episodes (seeds from `--seed`) with the policy's mean a
 demonstration noise level and reports, overall and per 30-degree bin of the goal angle, the
 success rate, the final torso-to-goal distance and the share of episodes in which the torso
 turned upside down (the z component of its up axis fell below 0): a fast policy can reach the
-goal by tumbling rather than walking.
+goal by tumbling rather than walking. The same episodes with uniform random actions are the
+baseline row.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -23,8 +25,8 @@ from lerobot_drail.experts import PolicyExpert
 from lerobot_drail.tasks.ant import AntReachEnv
 
 
-def check(policy_folder: Path, episodes: int, seed: int, noise: float) -> dict:
-    expert = PolicyExpert("ant_reach", path=policy_folder)
+def check(act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int, noise: float) -> dict:
+    """Success, final distance and flips of `act` (observation -> action) on seeded episodes."""
     env = AntReachEnv(noise=noise)
     rows = []
     for episode in range(episodes):
@@ -32,7 +34,7 @@ def check(policy_folder: Path, episodes: int, seed: int, noise: float) -> dict:
         angle = float(np.degrees(np.arctan2(env.goal[1], env.goal[0])))
         lowest_up, steps, success = 1.0, 0, False
         while True:
-            obs, _, success, truncated, _ = env.step(expert.act(obs))
+            obs, _, success, truncated, _ = env.step(act(obs))
             steps += 1
             lowest_up = min(lowest_up, env.torso_up_z())
             if success or truncated:
@@ -77,7 +79,11 @@ def main() -> None:
     except FileNotFoundError:
         raise SystemExit(f"error: no policy (model.safetensors) in {args.checkpoint}") from None
     torch.set_num_threads(1)
-    result = check(folder, args.episodes, args.seed, args.noise)
+    expert = PolicyExpert("ant_reach", path=folder)
+    result = check(expert.act, args.episodes, args.seed, args.noise)
+    rng = np.random.default_rng(args.seed)
+    random = check(lambda obs: rng.uniform(-1.0, 1.0, 8), args.episodes, args.seed, args.noise)["overall"]
+    result["uniform_random_actions"] = random
     print(
         f"{args.checkpoint}: {args.episodes} episodes from seed {args.seed}, noise {args.noise}, mean action"
     )
@@ -87,6 +93,10 @@ def main() -> None:
         print(
             f"| {name} | {s['n']} | {s['pc_success']:.0f} | {s['final_distance']:.2f} | {s['pc_flipped']:.0f} |"
         )
+    print(
+        f"| uniform random actions, same episodes | {random['n']} | {random['pc_success']:.0f} | "
+        f"{random['final_distance']:.2f} | {random['pc_flipped']:.0f} |"
+    )
     if args.json:
         args.json.write_text(json.dumps(result, indent=2))
 
