@@ -23,6 +23,28 @@ def mlp(in_dim: int, hidden_dims: Sequence[int], out_dim: int, activation: str =
     return nn.Sequential(*layers)
 
 
+def flush_denormals_in_step(optimizer: torch.optim.Optimizer) -> torch.optim.Optimizer:
+    """Make `optimizer.step()` (and only it) flush denormal floats to zero; returns `optimizer`.
+
+    Adam's first moments of timestep-embedding entries whose gradient stays zero (a ReLU unit
+    inactive at that timestep) decay by beta1 every step and reach the denormal range
+    (< 1.2e-38) after about 850 steps, where the CPU's arithmetic is many times slower: about
+    3 % of the diffusion policy's table entries are there after 3000 steps, enough to halve its
+    training speed (results/offline_step_cost.md). Moments that small move no parameter. The flag is
+    per thread and is cleared after the step, so nothing else (the simulators included) runs
+    flushed."""
+
+    def flush(*_) -> None:
+        torch.set_flush_denormal(True)
+
+    def restore(*_) -> None:
+        torch.set_flush_denormal(False)
+
+    optimizer.register_step_pre_hook(flush)
+    optimizer.register_step_post_hook(restore)
+    return optimizer
+
+
 def orthogonal_init_(module: nn.Module, gain: float = math.sqrt(2.0)) -> None:
     """Orthogonal weights and zero biases for every Linear layer inside `module`."""
     for layer in module.modules():

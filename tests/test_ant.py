@@ -37,6 +37,7 @@ def test_registry():
         "noise": 0.03,
         "ctrl_cost": CTRL_COST,
         "flip_termination": False,
+        "flip_penalty": 0.0,
     }
     assert len(set(TASK.obs_names)) == TASK.obs_dim and TASK.obs_names[-2:] == ("goal_rel_x", "goal_rel_y")
     env = TASK.make_env(**TASK.train_options)
@@ -180,14 +181,25 @@ def test_dataset_card_fills():
     assert ", ".join(TASK.obs_names) in card and "--task=ant_reach" in card
 
 
-@pytest.mark.parametrize("flip_termination", [False, True])
-def test_flip_termination_ends_an_upside_down_episode(flip_termination):
-    env = AntReachEnv(flip_termination=flip_termination)
-    env.reset(seed=0)
-    assert env.torso_up_z() == pytest.approx(1.0)
-    qpos = env.data.qpos.copy()
-    qpos[3:7] = [0.0, 1.0, 0.0, 0.0]  # half a turn about x: upside down
-    env.ant.set_state(qpos, np.zeros(env.model.nv))
-    assert env.torso_up_z() == pytest.approx(-1.0)
-    _, _, terminated, truncated, info = env.step(np.zeros(8))
-    assert terminated == flip_termination and not truncated and not info["is_success"]
+@pytest.mark.parametrize(("flip_termination", "flip_penalty"), [(False, 0.0), (True, 0.0), (True, 20.0)])
+def test_flip_termination_ends_an_upside_down_episode(flip_termination, flip_penalty):
+    rewards = []
+    for penalty in (0.0, flip_penalty):
+        env = AntReachEnv(flip_termination=flip_termination, flip_penalty=penalty)
+        env.reset(seed=0)
+        assert env.torso_up_z() == pytest.approx(1.0)
+        qpos = env.data.qpos.copy()
+        qpos[3:7] = [0.0, 1.0, 0.0, 0.0]  # half a turn about x: upside down
+        env.ant.set_state(qpos, np.zeros(env.model.nv))
+        assert env.torso_up_z() == pytest.approx(-1.0)
+        _, reward, terminated, truncated, info = env.step(np.zeros(8))
+        assert terminated == flip_termination and not truncated and not info["is_success"]
+        rewards.append(reward)
+    assert rewards[1] == pytest.approx(rewards[0] - flip_penalty)
+
+
+def test_flip_penalty_is_validated():
+    with pytest.raises(ValueError, match="needs flip_termination"):
+        AntReachEnv(flip_penalty=5.0)
+    with pytest.raises(ValueError, match="flip_penalty must be"):
+        AntReachEnv(flip_termination=True, flip_penalty=-1.0)

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP, cosine_betas, denoising_loss
-from lerobot_drail.nn import RunningMeanStd
+from lerobot_drail.nn import RunningMeanStd, flush_denormals_in_step
 
 
 def test_running_mean_std_matches_batch_moments():
@@ -82,3 +82,33 @@ def test_denoising_loss_is_per_sample_mse():
     x_t = schedule.sqrt_alphas_cumprod[t, None] * x0 + schedule.sqrt_one_minus_alphas_cumprod[t, None] * noise
     expected = ((net(x_t, t) - noise) ** 2).mean(-1)
     assert torch.allclose(loss, expected)
+
+
+def _is_denormal(x: torch.Tensor) -> torch.Tensor:
+    return (x != 0) & (x.abs() < torch.finfo(x.dtype).tiny)
+
+
+def test_optimizer_steps_flush_denormals_and_nothing_else():
+    # Rows 1..7 of a timestep table get gradients once, then only row 0 does: plain Adam's first
+    # moments of those rows decay through the denormal range, the flushing optimizer's never hold
+    # a denormal, and the parameters agree.
+    torch.manual_seed(0)
+    plain_table = torch.nn.Embedding(8, 4)
+    flushed_table = torch.nn.Embedding(8, 4)
+    flushed_table.load_state_dict(plain_table.state_dict())
+    plain = torch.optim.Adam(plain_table.parameters(), lr=1e-3, fused=True)
+    flushed = flush_denormals_in_step(torch.optim.Adam(flushed_table.parameters(), lr=1e-3, fused=True))
+    plain_saw_denormals = False
+    for step in range(1100):
+        rows = torch.arange(8) if step == 0 else torch.zeros(8, dtype=torch.long)
+        target = torch.randn(8, 4)
+        for table, optimizer in ((plain_table, plain), (flushed_table, flushed)):
+            optimizer.zero_grad()
+            (table(rows) - target).square().sum().backward()
+            optimizer.step()
+        plain_saw_denormals |= bool(_is_denormal(plain.state[plain_table.weight]["exp_avg"]).any())
+        assert not _is_denormal(flushed.state[flushed_table.weight]["exp_avg"]).any()
+    assert plain_saw_denormals
+    torch.testing.assert_close(flushed_table.weight, plain_table.weight, rtol=0, atol=1e-6)
+    # The flag is cleared after each step: ordinary arithmetic keeps denormals.
+    assert (torch.tensor(1e-39) * 2).item() > 0

@@ -27,7 +27,7 @@ from lerobot.rewards.pretrained import PreTrainedRewardModel
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 from torch import Tensor
 
-from lerobot_drail.nn import RunningMeanStd, make_obs_normalizer
+from lerobot_drail.nn import RunningMeanStd, flush_denormals_in_step, make_obs_normalizer
 from lerobot_drail.vision import image_shape_of, observation_features, observation_key, to_unit_frames
 
 
@@ -207,8 +207,8 @@ class AdversarialRewardModel(PreTrainedRewardModel):
     def make_optimizer(self) -> torch.optim.Optimizer:
         params = [p for p in self.parameters() if p.requires_grad]
         if self.config.optimizer == "rmsprop":
-            return torch.optim.RMSprop(params, lr=self.config.learning_rate)
-        return torch.optim.Adam(params, lr=self.config.learning_rate, fused=True)
+            return flush_denormals_in_step(torch.optim.RMSprop(params, lr=self.config.learning_rate))
+        return flush_denormals_in_step(torch.optim.Adam(params, lr=self.config.learning_rate, fused=True))
 
     def push_model_to_hub(self, cfg, state_dict=None, dataset_meta=None, **kwargs):  # noqa: D401
         # LeRobot 0.6.1's lerobot-train passes extra arguments (upstream issue #4011).

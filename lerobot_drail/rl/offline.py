@@ -32,6 +32,7 @@ from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
 from lerobot_drail.evaluation import headline
+from lerobot_drail.nn import flush_denormals_in_step
 from lerobot_drail.rl.adversarial import TrainResult, run_evaluation
 from lerobot_drail.tasks import TaskSpec, get_task
 from lerobot_drail.vision import observation_features, task_obs_shape, to_unit_frames
@@ -78,12 +79,13 @@ def configure_offline_policy(
     return policy, preprocessor, postprocessor
 
 
-def build_optimizer(policy: PreTrainedPolicy) -> torch.optim.Adam:
+def build_optimizer(policy: PreTrainedPolicy, flush_denormals: bool = True) -> torch.optim.Adam:
     """The policy's preset Adam (`config.get_optimizer_preset()`), fused: LeRobot's
     `AdamConfig.build` loops over the parameters, which is most of a step on the CPU for the
-    diffusion policy (its timestep tables are 85 % of its parameters)."""
+    diffusion policy (its timestep tables are 85 % of its parameters). Its steps flush denormals
+    (`nn.flush_denormals_in_step`) unless `flush_denormals` is False."""
     preset = policy.config.get_optimizer_preset()
-    return torch.optim.Adam(
+    optimizer = torch.optim.Adam(
         policy.get_optim_params(),
         lr=preset.lr,
         betas=preset.betas,
@@ -91,6 +93,7 @@ def build_optimizer(policy: PreTrainedPolicy) -> torch.optim.Adam:
         weight_decay=preset.weight_decay,
         fused=True,
     )
+    return flush_denormals_in_step(optimizer) if flush_denormals else optimizer
 
 
 def train_offline(cfg: TrainConfig) -> TrainResult:

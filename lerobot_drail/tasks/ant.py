@@ -31,8 +31,9 @@ the step and dt = 0.1 s,
 ``r = (d_before - d_after) / dt - c |a|^2 + 10 [success]``:
 speed toward the goal in m/s, a control cost (option `ctrl_cost`, c = 0.05 by default) and a
 bonus on reaching the goal. Option `flip_termination` (off by default) also ends an episode
-once the torso is upside down (the z component of its up axis below 0), for training an expert
-that walks rather than tumbles; it is not part of the paper's protocol.
+once the torso is upside down (the z component of its up axis below 0), and option
+`flip_penalty` (0 by default; needs `flip_termination`) subtracts a fixed amount on that step,
+for training an expert that walks rather than tumbles; neither is part of the paper's protocol.
 """
 
 from __future__ import annotations
@@ -115,10 +116,18 @@ class AntReachEnv(TaskEnv):
         noise: float = 0.0,
         ctrl_cost: float = CTRL_COST,
         flip_termination: bool = False,
+        flip_penalty: float = 0.0,
         render_mode: str | None = None,
     ):
         self.noise = check_noise(noise)
         self.flip_termination = bool(flip_termination)
+        self.flip_penalty = float(flip_penalty)
+        if not (np.isfinite(self.flip_penalty) and self.flip_penalty >= 0):
+            raise ValueError(f"flip_penalty must be a finite number >= 0, got {flip_penalty}")
+        if self.flip_penalty and not self.flip_termination:
+            raise ValueError(
+                "flip_penalty is paid when a flip ends the episode: it needs flip_termination: true"
+            )
         self.ctrl_cost = float(ctrl_cost)
         if not (np.isfinite(self.ctrl_cost) and self.ctrl_cost >= 0):
             raise ValueError(f"ctrl_cost must be a finite number >= 0, got {ctrl_cost}")
@@ -176,10 +185,14 @@ class AntReachEnv(TaskEnv):
         self.ant.do_simulation(action, FRAME_SKIP)
         after = self.distance()
         success = after < SUCCESS_DISTANCE
+        flipped = not success and self.flip_termination and self.torso_up_z() < 0.0
         reward = (
-            (before - after) / self.dt - self.ctrl_cost * float(action @ action) + SUCCESS_BONUS * success
+            (before - after) / self.dt
+            - self.ctrl_cost * float(action @ action)
+            + SUCCESS_BONUS * success
+            - self.flip_penalty * flipped
         )
-        terminated = success or (self.flip_termination and self.torso_up_z() < 0.0)
+        terminated = success or flipped
         return self._observe(), reward, success, terminated
 
     def render(self):
@@ -220,7 +233,7 @@ ANT_REACH = register_task(
         success_metric=True,
         # The paper records demonstrations without noise and trains at 0.03.
         record_options={"noise": 0.0},
-        train_options={"noise": 0.03, "ctrl_cost": CTRL_COST, "flip_termination": False},
+        train_options={"noise": 0.03, "ctrl_cost": CTRL_COST, "flip_termination": False, "flip_penalty": 0.0},
         default_transitions=10000,
         dataset_card="ant_reach.md",
     )
