@@ -7,34 +7,50 @@ demonstration noise level and reports, overall and per 30-degree bin of the goal
 success rate, the final torso-to-goal distance and the share of episodes in which the torso
 turned upside down (the z component of its up axis fell below 0): a fast policy can reach the
 goal by tumbling rather than walking. The same episodes with uniform random actions are the
-baseline row.
+baseline row. `--symmetry` acts as the shipped expert does, through the ant's symmetries
+(`lerobot_drail/tasks/ant_symmetry.py`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
 from lerobot_drail.checkpoint import resolve_init_checkpoint
 from lerobot_drail.experts import PolicyExpert
+from lerobot_drail.tasks import get_task
 from lerobot_drail.tasks.ant import AntReachEnv
 
 
-def check(act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int, noise: float) -> dict:
-    """Success, final distance and flips of `act` (observation -> action) on seeded episodes."""
+class RandomActions:
+    """Uniform random actions, with an expert's reset / act."""
+
+    def __init__(self, seed: int):
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, env: Any, obs: np.ndarray) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, 8)
+
+
+def check(expert: Any, episodes: int, seed: int, noise: float) -> dict:
+    """Success, final distance and flips of `expert` (reset / act) on seeded episodes."""
     env = AntReachEnv(noise=noise)
     rows = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
+        expert.reset(env, obs)
         angle = float(np.degrees(np.arctan2(env.goal[1], env.goal[0])))
         lowest_up, steps, success = 1.0, 0, False
         while True:
-            obs, _, success, truncated, _ = env.step(act(obs))
+            obs, _, success, truncated, _ = env.step(expert.act(obs))
             steps += 1
             lowest_up = min(lowest_up, env.torso_up_z())
             if success or truncated:
@@ -73,19 +89,24 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=5000)
     ap.add_argument("--noise", type=float, default=0.0)
     ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    ap.add_argument("--symmetry", action="store_true", help="act through the ant's symmetries, as the expert")
     args = ap.parse_args()
     try:
         folder, _ = resolve_init_checkpoint(args.checkpoint)
     except FileNotFoundError:
         raise SystemExit(f"error: no policy (model.safetensors) in {args.checkpoint}") from None
     torch.set_num_threads(1)
-    expert = PolicyExpert("ant_reach", path=folder)
-    result = check(expert.act, args.episodes, args.seed, args.noise)
-    rng = np.random.default_rng(args.seed)
-    random = check(lambda obs: rng.uniform(-1.0, 1.0, 8), args.episodes, args.seed, args.noise)["overall"]
+    expert = (
+        get_task("ant_reach").make_expert(path=folder)
+        if args.symmetry
+        else PolicyExpert("ant_reach", path=folder)
+    )
+    result = check(expert, args.episodes, args.seed, args.noise)
+    random = check(RandomActions(args.seed), args.episodes, args.seed, args.noise)["overall"]
     result["uniform_random_actions"] = random
+    acting = ", through the ant's symmetries" if args.symmetry else ""
     print(
-        f"{args.checkpoint}: {args.episodes} episodes from seed {args.seed}, noise {args.noise}, mean action"
+        f"{args.checkpoint}: {args.episodes} episodes from seed {args.seed}, noise {args.noise}, mean action{acting}"
     )
     print("| goal angle (deg) | episodes | success (%) | final distance (m) | flipped (%) |")
     print("|---|---:|---:|---:|---:|")

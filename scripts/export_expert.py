@@ -2,10 +2,11 @@
 
     python scripts/export_expert.py --task walker --run outputs/experts/walker/seed1 --episodes 20
 
-1. evaluates the run's last checkpoint (or `--checkpoint NAME`) on `--episodes` seeded episodes
-   (seeds from 5000, mean
-   action, at the demonstration options `task.record_options`), next to a uniform-random policy
-   on the same episodes;
+1. evaluates the run's last checkpoint (or `--checkpoint NAME`) as the task's expert, the way
+   `lerobot-drail-convert` records with it (`experts.evaluate_expert`: mean action, through the
+   task's symmetry if its expert has one), on `--episodes` seeded episodes (seeds from 5000, at
+   the demonstration options `task.record_options`), next to a uniform-random policy on the
+   same episodes;
 2. copies its policy to `lerobot_drail/experts/<task>/` with `expert_info.json` (the run, env
    steps, wall time, this evaluation) unless `--no_export`;
 3. writes `results/expert_<task>_training.{md,png,json}`: the run's return (or success) against
@@ -29,11 +30,11 @@ import yaml
 
 import lerobot_drail  # noqa: F401
 from lerobot_drail.evaluation import UniformRandomPolicy, evaluate_policy
-from lerobot_drail.experts import export_expert
-from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
+from lerobot_drail.experts import evaluate_expert, export_expert
 from lerobot_drail.tasks import get_task
 
-EVAL_ENVS = 10  # tests/test_experts.py replays the first batch with the same batching
+EVAL_ENVS = 10  # the random baseline's batching
+REPLAY_EPISODES = 10  # tests/test_experts.py replays this many of the recorded episodes
 
 
 def summarize(eval_info: dict) -> dict:
@@ -65,6 +66,24 @@ def _read_train_config(path: Path) -> dict:
         return yaml.load(text, Loader=_TolerantLoader)
 
 
+def _run_checkpoint(source: Path) -> Path:
+    """The run checkpoint (`<run>/checkpoints/<steps>`) that an `--init_from` folder names: the
+    checkpoint itself, its pretrained_model folder, or a copy of that folder kept elsewhere
+    (found through its train_config's output_dir and its env steps)."""
+    if source.name == "pretrained_model":
+        return source.parent
+    if (source / "pretrained_model").is_dir():
+        return source
+    if not (source / "training_summary.json").is_file():
+        raise FileNotFoundError(f"the run's --init_from folder {source} is gone")
+    summary = json.loads((source / "training_summary.json").read_text())
+    output_dir = _read_train_config(source / "train_config.json")["output_dir"]
+    checkpoint = Path(output_dir).resolve() / "checkpoints" / f"{summary['env_steps']:09d}"
+    if not (checkpoint / "pretrained_model").is_dir():
+        raise FileNotFoundError(f"{source} was copied from {checkpoint}, which is gone")
+    return checkpoint
+
+
 def training_stages(checkpoint: Path) -> list[dict]:
     """The runs that trained `checkpoint`, first run first: for each, its command, the
     checkpoint it ended at, its env steps and wall time, and its metrics records, with env
@@ -73,8 +92,7 @@ def training_stages(checkpoint: Path) -> list[dict]:
     train_config = _read_train_config(checkpoint / "pretrained_model" / "train_config.json")
     stages = []
     if train_config.get("init_from"):
-        source = Path(train_config["init_from"]).resolve()
-        stages = training_stages(source.parent if source.name == "pretrained_model" else source)
+        stages = training_stages(_run_checkpoint(Path(train_config["init_from"]).resolve()))
     steps0 = sum(stage["env_steps"] for stage in stages)
     wall0 = sum(stage["wall_time_s"] for stage in stages)
     run = checkpoint.parent.parent
@@ -114,11 +132,10 @@ def main() -> None:
     if not (checkpoint / "pretrained_model" / "model.safetensors").is_file():
         sys.exit(f"error: {args.run} has no checkpoint checkpoints/{args.checkpoint}")
     summary = json.loads((checkpoint / "pretrained_model" / "training_summary.json").read_text())
-    policy = PPOPolicy.from_pretrained(checkpoint / "pretrained_model").eval()
-    policy.config.stochastic_eval = False
+    expert = task.make_expert(path=checkpoint / "pretrained_model")
     options = dict(task.record_options)
     runs = {
-        "expert": evaluate_policy(policy, task, args.episodes, args.seed, n_envs=EVAL_ENVS, options=options),
+        "expert": evaluate_expert(expert, task, args.episodes, args.seed, options=options),
         "random": evaluate_policy(
             UniformRandomPolicy(task, seed=0),
             task,
@@ -147,6 +164,9 @@ def main() -> None:
             "seeds": f"{args.seed}..{args.seed + args.episodes - 1}",
             "options": options,
             "action": "Gaussian mean",
+            "runner": "expert",  # experts.evaluate_expert, one env, as the recorder acts
+            **({"symmetry": expert.symmetry_note} if expert.symmetry is not None else {}),
+            "replay_episodes": REPLAY_EPISODES,
             "n_envs": EVAL_ENVS,
             **measured,
         },
@@ -176,7 +196,9 @@ def main() -> None:
         f"torch {torch.__version__}, 1 thread.",
         "",
         f"Evaluation of checkpoint {checkpoint.name} on {args.episodes} episodes, seeds "
-        f"{info['evaluation']['seeds']}, options {options}, mean action; same episodes with uniform random actions:",
+        f"{info['evaluation']['seeds']}, options {options}, mean action"
+        + (f", {expert.symmetry_note}" if expert.symmetry is not None else "")
+        + " (as `lerobot-drail-convert` records); same episodes with uniform random actions:",
         "",
         "| policy | success | return mean ± std | min |",
         "|---|---:|---:|---:|",
@@ -185,7 +207,7 @@ def main() -> None:
             for name, m in measured.items()
         ],
         "",
-        f"Periodic evaluations during training ({unit}, trainer's settings"
+        f"Periodic evaluations during training ({unit}, trainer's settings, the policy alone"
         + ("; env steps and wall time count from the first stage" if len(stages) > 1 else "")
         + "):",
         "",

@@ -3,7 +3,7 @@
 import pytest
 
 from lerobot_drail.evaluation import evaluate_policy
-from lerobot_drail.experts import EXPERT_INFO, EXPERTS_DIR, PolicyExpert
+from lerobot_drail.experts import EXPERT_INFO, EXPERTS_DIR, evaluate_expert
 from lerobot_drail.tasks import get_task
 
 SHIPPED = sorted(p.parent.name for p in EXPERTS_DIR.glob(f"*/{EXPERT_INFO}"))
@@ -22,14 +22,20 @@ def test_shipped_expert_reproduces_its_recorded_evaluation(task_name):
     of the shipped expert stumbles to 3940 on another machine). So the batch's mean is compared,
     with a margin of 10 % of the return (20 points of success rate)."""
     task = get_task(task_name)
-    expert = PolicyExpert(task_name)
+    expert = task.make_expert()
     evaluation = expert.info["evaluation"]
     recorded = evaluation["expert"]
-    n = min(evaluation["n_envs"], recorded["n_episodes"])
-    policy = expert.policy
-    policy.config.stochastic_eval = False
     seed = int(evaluation["seeds"].split("..")[0])
-    info = evaluate_policy(policy, task, n, seed, n_envs=evaluation["n_envs"], options=evaluation["options"])
+    if evaluation.get("runner") == "expert":  # recorded through the expert, as convert acts
+        n = min(evaluation["replay_episodes"], recorded["n_episodes"])
+        info = evaluate_expert(expert, task, n, seed, options=evaluation["options"])
+    else:  # older records: the policy alone, batched
+        n = min(evaluation["n_envs"], recorded["n_episodes"])
+        policy = expert.policy
+        policy.config.stochastic_eval = False
+        info = evaluate_policy(
+            policy, task, n, seed, n_envs=evaluation["n_envs"], options=evaluation["options"]
+        )
     mean_return = sum(e["sum_reward"] for e in info["per_episode"]) / n
     recorded_return = sum(recorded["returns"][:n]) / n
     assert mean_return == pytest.approx(recorded_return, rel=0.1, abs=5.0)

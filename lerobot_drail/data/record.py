@@ -259,7 +259,7 @@ def _record_into(
                     f"(fewer than half); cannot collect {n_episodes} successful demonstrations "
                     f"within {max_attempts} attempts"
                 )
-            episode = _rollout(task, env, expert, seed + attempts)
+            episode = rollout(task, env, expert, seed + attempts)
             attempts += 1
             if not keeps_episode(task, episode):
                 continue
@@ -354,7 +354,8 @@ def keeps_episode(task: TaskSpec, episode: Episode) -> bool:
     return True
 
 
-def _rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> Episode:
+def rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> Episode:
+    """One episode of `expert` (reset / act) in `env` reset with `seed`."""
     obs, _ = env.reset(seed=seed)
     expert.reset(env, obs)
     low, high = env.action_space.low, env.action_space.high

@@ -31,10 +31,22 @@ def expert_dir(task_name: str) -> Path:
 
 class PolicyExpert:
     """A trained PPO policy used as a demonstrator: acts with the Gaussian mean by default
-    (`stochastic=True` samples, seeded by `seed`)."""
+    (`stochastic=True` samples, seeded by `seed`).
+
+    With `symmetry`, a function of an episode's first observation that returns a map of the
+    task's symmetry group (with `observation(obs)` and `action_back(action)`, e.g.
+    `lerobot_drail.tasks.ant_symmetry.element_for_goal`), the policy acts on the mapped copy
+    of every observation of that episode and its action is mapped back; `symmetry_note` says so
+    in dataset cards."""
 
     def __init__(
-        self, task_name: str, seed: int = 0, stochastic: bool = False, path: str | Path | None = None
+        self,
+        task_name: str,
+        seed: int = 0,
+        stochastic: bool = False,
+        path: str | Path | None = None,
+        symmetry: Callable[[np.ndarray], Any] | None = None,
+        symmetry_note: str = "",
     ):
         from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 
@@ -51,6 +63,9 @@ class PolicyExpert:
         self.info: dict[str, Any] = json.loads(info_file.read_text()) if info_file.is_file() else {}
         self.stochastic = stochastic
         self.generator = torch.Generator().manual_seed(seed)
+        self.symmetry = symmetry
+        self.symmetry_note = symmetry_note
+        self._episode_map: Any = None
 
     @property
     def summary(self) -> str:
@@ -63,29 +78,80 @@ class PolicyExpert:
         scored = f"return {ev['return_mean']:.1f} ± {ev['return_std']:.1f}"
         if get_task(self.info["task"]).success_metric:
             scored += f" and success {ev['pc_success']:.1f} %"
+        acting = f" ({self.symmetry_note})" if self.symmetry is not None and self.symmetry_note else ""
         return (
-            f"a PPO policy trained for {self.info['env_steps']:,} env steps on the task reward; "
+            f"a PPO policy trained for {self.info['env_steps']:,} env steps on the task reward{acting}; "
             f"over {ev['n_episodes']} seeded evaluation episodes it scored {scored}"
         )
 
     def reset(self, env: Any, obs: np.ndarray) -> None:
-        pass
+        self._episode_map = self.symmetry(obs) if self.symmetry is not None else None
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
+        if self.symmetry is not None:
+            if self._episode_map is None:
+                raise RuntimeError(
+                    "this expert acts through a symmetry chosen per episode: call reset() first"
+                )
+            obs = self._episode_map.observation(np.asarray(obs))
         obs_n = self.policy.obs_normalizer.normalize(torch.as_tensor(obs, dtype=torch.float32)[None])
         mean, _ = self.policy.forward_normalized(obs_n)
         if self.stochastic:
             std = self.policy.log_std.exp()
             mean = mean + std * torch.randn(mean.shape, generator=self.generator)
-        return mean[0].numpy()
+        action = mean[0].numpy()
+        return self._episode_map.action_back(action) if self.symmetry is not None else action
 
 
-def policy_expert(task_name: str) -> Callable[..., PolicyExpert]:
-    """The `TaskSpec.make_expert` of a task whose expert is a committed trained policy."""
+def evaluate_expert(
+    expert: Any, task: Any, n_episodes: int, seed: int, options: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Episodes with seeds `seed`..`seed + n_episodes - 1` of `expert` (reset / act, one env),
+    as `lerobot-drail-convert` records them; `per_episode` and `overall` as in
+    `lerobot_drail.evaluation.evaluate_policy`."""
+    from lerobot_drail.data.record import rollout  # the recorder imports the tasks, which import this
+
+    env = task.make_env(**{**task.train_options, **(options or {})})
+    try:
+        episodes = [rollout(task, env, expert, seed + k) for k in range(n_episodes)]
+    finally:
+        env.close()
+    per_episode = [
+        {
+            "episode_ix": k,
+            "seed": seed + k,
+            "sum_reward": float(ep.rewards.sum()),
+            "success": bool(ep.success.any()),
+            "length": len(ep),
+        }
+        for k, ep in enumerate(episodes)
+    ]
+    return {
+        "per_episode": per_episode,
+        "overall": {
+            "n_episodes": n_episodes,
+            "pc_success": 100.0 * float(np.mean([e["success"] for e in per_episode])),
+            "avg_sum_reward": float(np.mean([e["sum_reward"] for e in per_episode])),
+        },
+    }
+
+
+def policy_expert(
+    task_name: str, symmetry: Callable[[], Callable[[np.ndarray], Any]] | None = None, symmetry_note: str = ""
+) -> Callable[..., PolicyExpert]:
+    """The `TaskSpec.make_expert` of a task whose expert is a committed trained policy;
+    `symmetry()` (imported lazily) gives the per-episode map of `PolicyExpert`."""
 
     def make(seed: int = 0, stochastic: bool = False, path: str | Path | None = None) -> PolicyExpert:
-        return PolicyExpert(task_name, seed=seed, stochastic=stochastic, path=path)
+        return PolicyExpert(
+            task_name,
+            seed=seed,
+            stochastic=stochastic,
+            path=path,
+            symmetry=symmetry() if symmetry is not None else None,
+            symmetry_note=symmetry_note,
+        )
 
     return make
 

@@ -217,6 +217,12 @@ class AntReachEnv(TaskEnv):
         self.goal = np.asarray(state["goal"], dtype=np.float64)
 
 
+def _goal_symmetry():
+    from lerobot_drail.tasks.ant_symmetry import element_for_goal  # it imports this module
+
+    return element_for_goal
+
+
 ANT_REACH = register_task(
     TaskSpec(
         name="ant_reach",
@@ -229,7 +235,14 @@ ANT_REACH = register_task(
         fps=10,
         robot_type="ant",
         make_env=AntReachEnv,
-        make_expert=policy_expert("ant_reach"),
+        # The expert acts through the ant's symmetries: each episode's goal direction is turned
+        # into the 45-degree sector where the trained policy is best (tasks/ant_symmetry.py).
+        make_expert=policy_expert(
+            "ant_reach",
+            symmetry=_goal_symmetry,
+            symmetry_note="acting through the ant's eight symmetries, which turn each episode's goal "
+            "direction into the 135-180 degree sector where the policy is best",
+        ),
         success_metric=True,
         # The paper records demonstrations without noise and trains at 0.03.
         record_options={"noise": 0.0},
