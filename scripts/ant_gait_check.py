@@ -22,22 +22,23 @@ import numpy as np
 import torch
 
 from lerobot_drail.checkpoint import resolve_init_checkpoint
+from lerobot_drail.evaluation import UniformRandomPolicy
 from lerobot_drail.experts import PolicyExpert
 from lerobot_drail.tasks import get_task
 from lerobot_drail.tasks.ant import AntReachEnv
 
 
 class RandomActions:
-    """Uniform random actions, with an expert's reset / act."""
+    """`evaluation.UniformRandomPolicy` with an expert's reset / act."""
 
     def __init__(self, seed: int):
-        self.rng = np.random.default_rng(seed)
+        self.policy = UniformRandomPolicy(get_task("ant_reach"), seed=seed)
 
     def reset(self, env: Any, obs: np.ndarray) -> None:
         pass
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        return self.rng.uniform(-1.0, 1.0, 8)
+        return self.policy.select_action({"obs": torch.as_tensor(obs)[None]})[0].numpy()
 
 
 def check(expert: Any, episodes: int, seed: int, noise: float) -> dict:

@@ -138,10 +138,10 @@ def evaluate_expert(
 
 
 def policy_expert(
-    task_name: str, symmetry: Callable[[], Callable[[np.ndarray], Any]] | None = None, symmetry_note: str = ""
+    task_name: str, symmetry: Callable[[np.ndarray], Any] | None = None, symmetry_note: str = ""
 ) -> Callable[..., PolicyExpert]:
-    """The `TaskSpec.make_expert` of a task whose expert is a committed trained policy;
-    `symmetry()` (imported lazily) gives the per-episode map of `PolicyExpert`."""
+    """The `TaskSpec.make_expert` of a task whose expert is a committed trained policy
+    (`symmetry`, `symmetry_note`: as in `PolicyExpert`)."""
 
     def make(seed: int = 0, stochastic: bool = False, path: str | Path | None = None) -> PolicyExpert:
         return PolicyExpert(
@@ -149,7 +149,7 @@ def policy_expert(
             seed=seed,
             stochastic=stochastic,
             path=path,
-            symmetry=symmetry() if symmetry is not None else None,
+            symmetry=symmetry,
             symmetry_note=symmetry_note,
         )
 

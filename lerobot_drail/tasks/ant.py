@@ -217,10 +217,10 @@ class AntReachEnv(TaskEnv):
         self.goal = np.asarray(state["goal"], dtype=np.float64)
 
 
-def _goal_symmetry():
+def _element_for_goal(obs: np.ndarray):
     from lerobot_drail.tasks.ant_symmetry import element_for_goal  # it imports this module
 
-    return element_for_goal
+    return element_for_goal(obs)
 
 
 ANT_REACH = register_task(
@@ -239,7 +239,7 @@ ANT_REACH = register_task(
         # into the 45-degree sector where the trained policy is best (tasks/ant_symmetry.py).
         make_expert=policy_expert(
             "ant_reach",
-            symmetry=_goal_symmetry,
+            symmetry=_element_for_goal,
             symmetry_note="acting through the ant's eight symmetries, which turn each episode's goal "
             "direction into the 135-180 degree sector where the policy is best",
         ),
