@@ -28,9 +28,9 @@ def flush_denormals_in_step(optimizer: torch.optim.Optimizer) -> torch.optim.Opt
 
     Adam's first moments of timestep-embedding entries whose gradient stays zero (a ReLU unit
     inactive at that timestep) decay by beta1 every step and reach the denormal range
-    (< 1.2e-38) after about 850 steps, where the CPU's arithmetic is many times slower: about
-    3 % of the diffusion policy's table entries are there after 3000 steps, enough to halve its
-    training speed (results/offline_step_cost.md). Moments that small move no parameter. The flag is
+    (< 1.2e-38) after about 850 steps (0.9^850 ~ 1e-39), where the CPU's arithmetic is many times slower: the
+    diffusion policy's fused-Adam training steps ran 1.69x faster with flushing, measured after
+    3000 warm-up steps (results/offline_step_cost.md). Moments that small move no parameter. The flag is
     per thread and is cleared after the step, so nothing else (the simulators included) runs
     flushed."""
 

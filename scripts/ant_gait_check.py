@@ -41,8 +41,9 @@ class RandomActions:
         return self.policy.select_action({"obs": torch.as_tensor(obs)[None]})[0].numpy()
 
 
-def check(expert: Any, episodes: int, seed: int, noise: float) -> dict:
-    """Success, final distance and flips of `expert` (reset / act) on seeded episodes."""
+def check(expert: Any, episodes: int, seed: int, noise: float, reset_every_step: bool = False) -> dict:
+    """Success, final distance and flips of `expert` (reset / act) on seeded episodes;
+    `reset_every_step` calls its reset before every action, not only at the episode's start."""
     env = AntReachEnv(noise=noise)
     rows = []
     for episode in range(episodes):
@@ -51,6 +52,8 @@ def check(expert: Any, episodes: int, seed: int, noise: float) -> dict:
         angle = float(np.degrees(np.arctan2(env.goal[1], env.goal[0])))
         lowest_up, steps, success = 1.0, 0, False
         while True:
+            if reset_every_step and steps:
+                expert.reset(env, obs)
             obs, _, success, truncated, _ = env.step(expert.act(obs))
             steps += 1
             lowest_up = min(lowest_up, env.torso_up_z())
@@ -91,7 +94,14 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=0.0)
     ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     ap.add_argument("--symmetry", action="store_true", help="act through the ant's symmetries, as the expert")
+    ap.add_argument(
+        "--choose_every_step",
+        action="store_true",
+        help="with --symmetry: choose the symmetry again before every step (the expert keeps one per episode)",
+    )
     args = ap.parse_args()
+    if args.choose_every_step and not args.symmetry:
+        raise SystemExit("error: --choose_every_step needs --symmetry")
     try:
         folder, _ = resolve_init_checkpoint(args.checkpoint)
     except FileNotFoundError:
@@ -102,10 +112,11 @@ def main() -> None:
         if args.symmetry
         else PolicyExpert("ant_reach", path=folder)
     )
-    result = check(expert, args.episodes, args.seed, args.noise)
+    result = check(expert, args.episodes, args.seed, args.noise, reset_every_step=args.choose_every_step)
     random = check(RandomActions(args.seed), args.episodes, args.seed, args.noise)["overall"]
     result["uniform_random_actions"] = random
     acting = ", through the ant's symmetries" if args.symmetry else ""
+    acting += " (chosen again every step)" if args.choose_every_step else ""
     print(
         f"{args.checkpoint}: {args.episodes} episodes from seed {args.seed}, noise {args.noise}, mean action{acting}"
     )
