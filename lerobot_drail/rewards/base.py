@@ -27,8 +27,14 @@ from lerobot.rewards.pretrained import PreTrainedRewardModel
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 from torch import Tensor
 
-from lerobot_drail.nn import RunningMeanStd, flush_denormals_in_step, make_obs_normalizer
-from lerobot_drail.vision import image_shape_of, observation_features, observation_key, to_unit_frames
+from lerobot_drail.nn import RunningMeanStd, flush_denormals_in_step, make_obs_normalizer, mlp
+from lerobot_drail.vision import (
+    ConvMLP,
+    image_shape_of,
+    observation_features,
+    observation_key,
+    to_unit_frames,
+)
 
 
 @dataclass
@@ -143,6 +149,16 @@ class AdversarialRewardModel(PreTrainedRewardModel):
         with `state_only`)."""
         frames = to_unit_frames(obs_n)
         return [frames] if self.config.state_only else [frames, actions.to(frames.dtype)]
+
+    def scalar_network(self) -> torch.nn.Module:
+        """A tanh network with one output over the model's inputs (GAIL's logit, WAIL's critic):
+        for frames the CNN trunk plus MLP over `image_inputs` (`vision.ConvMLP`), for vectors an
+        MLP over `model_input`."""
+        config = self.config
+        if self.is_image:
+            extra = 0 if config.state_only else config.action_dim
+            return ConvMLP(config.image_shape, extra, config.hidden_dims, 1, "tanh", config.cnn_feature_dim)
+        return mlp(config.input_dim, config.hidden_dims, 1, activation="tanh")
 
     # --- to implement -------------------------------------------------------------------------
     def logits_normalized(self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1) -> Tensor:

@@ -5,10 +5,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from lerobot_drail.nn import mlp
 from lerobot_drail.rewards.base import AdversarialRewardModel
 from lerobot_drail.rewards.gail.configuration_gail import GAILConfig, GAILGPConfig
-from lerobot_drail.vision import ConvMLP
 
 
 class GAILRewardModel(AdversarialRewardModel):
@@ -27,13 +25,7 @@ class GAILRewardModel(AdversarialRewardModel):
 
     def __init__(self, config: GAILConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config, dataset_stats=dataset_stats, dataset_meta=dataset_meta, **kwargs)
-        if self.is_image:
-            extra = 0 if config.state_only else config.action_dim
-            self.net = ConvMLP(
-                config.image_shape, extra, config.hidden_dims, 1, "tanh", config.cnn_feature_dim
-            )
-        else:
-            self.net = mlp(config.input_dim, config.hidden_dims, 1, activation="tanh")
+        self.net = self.scalar_network()
 
     def logits_normalized(self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1) -> Tensor:
         if self.is_image:

@@ -5,10 +5,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from lerobot_drail.nn import mlp
 from lerobot_drail.rewards.base import AdversarialRewardModel
 from lerobot_drail.rewards.wail.configuration_wail import WAILConfig
-from lerobot_drail.vision import ConvMLP
 
 
 class WAILRewardModel(AdversarialRewardModel):
@@ -29,13 +27,7 @@ class WAILRewardModel(AdversarialRewardModel):
 
     def __init__(self, config: WAILConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config, dataset_stats=dataset_stats, dataset_meta=dataset_meta, **kwargs)
-        if self.is_image:
-            extra = 0 if config.state_only else config.action_dim
-            self.net = ConvMLP(
-                config.image_shape, extra, config.hidden_dims, 1, "tanh", config.cnn_feature_dim
-            )
-        else:
-            self.net = mlp(config.input_dim, config.hidden_dims, 1, activation="tanh")
+        self.net = self.scalar_network()
 
     def critic(self, x: Tensor | list[Tensor]) -> Tensor:
         """D of one input tensor (vectors) or of the `image_inputs` list (images)."""
