@@ -138,6 +138,7 @@ def run_cli(*args):
         (["--bogus_field=1"], "unrecognized arguments"),
         (["--dataset.root=/nonexistent/dataset"], "no dataset at"),
         (["--env_options={bogus: 1}"], "unknown option(s) bogus for task maze"),
+        (["--reward_model.learning_rate=-1"], "reward_model.learning_rate must be positive, got -1.0"),
     ],
 )
 def test_cli_bad_input(tmp_path, args, message):

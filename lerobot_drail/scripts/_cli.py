@@ -47,11 +47,21 @@ def error_message(exc: BaseException) -> str:
         msg = str(exc.args[0])
     else:
         msg = str(exc) or type(exc).__name__
-    if isinstance(exc, DraccusException) and isinstance(exc.__cause__, ValueError | TypeError):
-        # draccus wraps a config's own validation error ("Couldn't instantiate class ..."): the
-        # cause says what is wrong.
-        msg = error_message(exc.__cause__)
+    if isinstance(exc, DraccusException) and (cause := _validation_cause(exc)) is not None:
+        # draccus wraps a config's own validation error ("Couldn't instantiate class ...", once
+        # more for an optional or union field): the cause says what is wrong.
+        msg = error_message(cause)
     return " ".join(msg.split())
+
+
+def _validation_cause(exc: BaseException) -> BaseException | None:
+    """The first ValueError or TypeError that is not draccus's own in `exc`'s cause chain."""
+    cause = exc.__cause__
+    while cause is not None:
+        if isinstance(cause, ValueError | TypeError) and not isinstance(cause, DraccusException):
+            return cause
+        cause = cause.__cause__
+    return None
 
 
 def fail(msg: str, exit_code: int = USAGE_EXIT_CODE) -> None:
@@ -80,6 +90,10 @@ def run_cli(fn: Callable[..., Any], argv: Sequence[str] | None = None, prog: str
         # LeRobot's parser prints its own `error: ...` line for a value it cannot decode and
         # exits 1; bad input exits 2 here (argparse's own usage errors already do).
         if e.code == 1 and _raised_in_module(e, "lerobot.configs.parser"):
+            # Its line for a config that rejected a value (an optional or union field such as
+            # `reward_model`) names only the class; the config's own message says why.
+            if e.__context__ is not None and (cause := _validation_cause(e.__context__)) is not None:
+                fail(error_message(cause))
             raise SystemExit(USAGE_EXIT_CODE) from None
         raise
     finally:
