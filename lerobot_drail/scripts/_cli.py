@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from functools import wraps
 from typing import Any
 
-from draccus.utils import DraccusException
+from draccus.utils import DecodingError, DraccusException, ParsingError
 
 USAGE_EXIT_CODE = 2
 
@@ -64,6 +64,16 @@ def _validation_cause(exc: BaseException) -> BaseException | None:
     return None
 
 
+def _instantiation_error(exc: BaseException | None) -> BaseException | None:
+    """The error a config class raised on construction, if draccus's "Couldn't instantiate
+    class ..." is in `exc`'s cause chain (a value draccus could not parse gives None)."""
+    while exc is not None:
+        if isinstance(exc, ParsingError) and not isinstance(exc, DecodingError):
+            return _validation_cause(exc)
+        exc = exc.__cause__
+    return None
+
+
 def fail(msg: str, exit_code: int = USAGE_EXIT_CODE) -> None:
     """Print `error: msg` on stderr and exit."""
     print(f"error: {' '.join(msg.split())}", file=sys.stderr)
@@ -92,7 +102,7 @@ def run_cli(fn: Callable[..., Any], argv: Sequence[str] | None = None, prog: str
         if e.code == 1 and _raised_in_module(e, "lerobot.configs.parser"):
             # Its line for a config that rejected a value (an optional or union field such as
             # `reward_model`) names only the class; the config's own message says why.
-            if e.__context__ is not None and (cause := _validation_cause(e.__context__)) is not None:
+            if (cause := _instantiation_error(e.__context__)) is not None:
                 fail(error_message(cause))
             raise SystemExit(USAGE_EXIT_CODE) from None
         raise
