@@ -201,6 +201,8 @@ def test_eval_then_push_commands(tmp_path, capsys):
     assert "success rate:" in stdout and "avg return:" in stdout and str(out / "eval_info.json") in stdout
     info = json.loads((out / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 3 and info["eval_settings"]["env_steps"] == 1000
+    returns = info["per_task"][0]["metrics"]["sum_rewards"]
+    assert f"min {min(returns):.1f}, max {max(returns):.1f}" in stdout
     step_copy = tmp_path / "run" / "checkpoints" / "000001000" / "eval_info.json"
     assert json.loads(step_copy.read_text()) == info
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from lerobot.configs import parser
 
 from lerobot_drail.scripts._cli import cli_entry
@@ -186,7 +187,7 @@ def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
         success += " (not a success-based task: judge it by its return)"
     lines = [
         f"success rate: {success}",
-        f"avg return:   {overall['avg_sum_reward']:.3f}",
+        f"avg return:   {overall['avg_sum_reward']:.3f} ({_spread(info['per_task'][0]['metrics']['sum_rewards'])})",
         f"time:         {overall['eval_s']:.1f}s ({overall['n_episodes'] / max(overall['eval_s'], 1e-9):.1f} episodes/s)",
         f"eval_info:    {eval_path}",
     ]
@@ -203,3 +204,9 @@ main = cli_entry(evaluate)
 
 if __name__ == "__main__":
     main()
+
+
+def _spread(returns: list[float]) -> str:
+    """Std (population), min and max of the episode returns."""
+    values = np.asarray(returns, dtype=np.float64)
+    return f"std {values.std():.1f}, min {values.min():.1f}, max {values.max():.1f}"
