@@ -28,7 +28,8 @@ def _offline(monkeypatch):
 
 
 def _step_expert(n_attempts: int, seed: int = 0) -> list[dict[str, np.ndarray]]:
-    """Replays what record_expert_dataset steps, independently of it; successful episodes only."""
+    """Replays what record_expert_dataset steps, independently of it: episodes end when the expert
+    settles at the goal (or at the 600-step cap); kept when they end at the goal with 75 < length < 600."""
     env = MAZE.make_env(**MAZE.record_options)
     expert = MAZE.make_expert(seed=seed)
     episodes = []
@@ -44,8 +45,8 @@ def _step_expert(n_attempts: int, seed: int = 0) -> list[dict[str, np.ndarray]]:
             obs, reward, terminated, truncated, info = env.step(action)
             rows["reward"].append(reward)
             rows["success"].append(info["is_success"])
-            done = terminated or truncated
-        if rows["success"][-1]:
+            done = terminated or truncated or expert.episode_done(obs)
+        if rows["success"][-1] and 75 < len(rows["obs"]) < 600:
             episodes.append({k: np.asarray(v) for k, v in rows.items()})
     return episodes
 
@@ -120,7 +121,7 @@ def test_record_summary(maze_dataset):
     assert maze_dataset.n_episodes == 3
     assert maze_dataset.attempts >= 3
     assert maze_dataset.expert_success_rate == pytest.approx(3 / maze_dataset.attempts)
-    assert maze_dataset.options == {"coverage": 0.5}
+    assert maze_dataset.options == {"coverage": 0.5, "horizon": 600, "terminate_on_success": False}
     assert maze_dataset.root.is_dir()
     assert _leftovers(maze_dataset.root.parent) == []
 
@@ -163,9 +164,15 @@ def test_round_trip_load_expert_transitions(maze_dataset):
     assert len(data) == maze_dataset.n_frames and data.fps == 100
     np.testing.assert_array_equal(data.obs.numpy(), np.concatenate([ep["obs"] for ep in expected]))
     np.testing.assert_array_equal(data.actions.numpy(), np.concatenate([ep["action"] for ep in expected]))
-    # Maze success ends the episode, so trimming changes nothing here.
-    trimmed = load_expert_transitions(maze_dataset.root, task=MAZE)
-    assert torch.equal(trimmed.obs, data.obs) and torch.equal(trimmed.episode_index, data.episode_index)
+    # Demonstrations settle inside the success radius before they end, so cutting each at its
+    # first success drops those frames.
+    trimmed = load_expert_transitions(maze_dataset.root, task=MAZE, trim_at_success=True)
+    first_success = [int(np.argmax(ep["success"])) + 1 for ep in expected]
+    assert len(trimmed) == sum(first_success) < len(data)
+    assert torch.equal(
+        trimmed.obs,
+        torch.cat([torch.from_numpy(ep["obs"][:n]) for ep, n in zip(expected, first_success, strict=True)]),
+    )
 
 
 def test_dataset_card(maze_dataset):
@@ -177,7 +184,9 @@ def test_dataset_card(maze_dataset):
     assert re.findall(r"\{[A-Za-z_]+\}", card) == []
     assert f"| episodes | {maze_dataset.n_episodes} " in card
     assert f"| frames | {maze_dataset.n_frames} " in card
-    assert REPO_ID in card and "PointMaze_Medium" in card and "(1, 1), (1, 2)" in card
+    assert REPO_ID in card and "PointMaze_Medium" in card
+    assert "Start cells (row, column): (1, 6), (2, 1), (2, 2), (2, 5)," in card
+    assert "Goal cells: (1, 1), (2, 1), (2, 2), (3, 3)," in card
     assert "lerobot-drail-convert --task=maze --repo_id=test/maze_expert --n_episodes=3 --seed=0" in card
 
 

@@ -77,7 +77,7 @@ class ExpertPolicy(nn.Module):
         for row in obs:
             key = (float(row[4]), float(row[5]))
             if key not in self.experts:
-                self.experts[key] = MazeExpert(action_noise=0.0)
+                self.experts[key] = MazeExpert(action_noise=0.0, seed=0)
                 self.experts[key].reset(self.env, row)
             actions.append(self.experts[key].act(row))
         return torch.from_numpy(np.stack(actions))

@@ -1,53 +1,119 @@
 import numpy as np
 import pytest
 
+from lerobot_drail.data.record import keeps_episode, rollout
 from lerobot_drail.tasks import UnknownTaskError, get_task, task_names
-from lerobot_drail.tasks.maze import COVERAGES, MazeEnv, MazeExpert, coverage_cells, free_cells
+from lerobot_drail.tasks.maze import (
+    COVERAGES,
+    LOCATION_OFFSET,
+    MAZE,
+    MazeEnv,
+    MazeExpert,
+    coverage_subsets,
+    free_cells,
+    locations,
+)
+
+# The original's subsets at coverage 0.5 (method-facts section 8), (row, col) of the map.
+STARTS_50 = {
+    (1, 6),
+    (2, 1),
+    (2, 2),
+    (2, 5),
+    (2, 6),
+    (3, 4),
+    (4, 1),
+    (4, 6),
+    (5, 3),
+    (5, 6),
+    (6, 2),
+    (6, 3),
+    (6, 6),
+}
+GOALS_50 = {
+    (1, 1),
+    (2, 1),
+    (2, 2),
+    (3, 3),
+    (3, 4),
+    (4, 2),
+    (4, 4),
+    (5, 1),
+    (5, 4),
+    (6, 1),
+    (6, 2),
+    (6, 3),
+    (6, 6),
+}
 
 
 def test_registry():
     assert "maze" in task_names()
     task = get_task("maze")
     assert (task.obs_dim, task.action_dim, task.horizon) == (6, 2, 400)
+    assert not task.trims_demos_at_success  # the original's learners use the demonstrations whole
     with pytest.raises(UnknownTaskError, match="known tasks"):
         get_task("nope")
 
 
-def test_coverage_subsets():
-    assert len(free_cells()) == 26
-    sizes = [len(coverage_cells(c)) for c in COVERAGES]
-    assert sizes == [6, 13, 19, 26]
+def test_coverage_subsets_are_the_originals():
+    assert len(free_cells()) == 26 and locations()[-1] == (6, 6) and len(set(locations())) == 26
+    starts, goals = coverage_subsets(0.5)
+    assert set(starts) == STARTS_50 and set(goals) == GOALS_50
+    sizes = [tuple(len(s) for s in coverage_subsets(c)) for c in COVERAGES]
+    assert sizes == [(6, 6), (13, 13), (19, 19), (26, 26)]
+    # The same two shuffles at every level: lower coverages are prefixes of higher ones.
     for small, large in zip(COVERAGES, COVERAGES[1:], strict=False):
-        assert set(coverage_cells(small)) <= set(coverage_cells(large))
+        for sub_small, sub_large in zip(coverage_subsets(small), coverage_subsets(large), strict=True):
+            assert sub_small == sub_large[: len(sub_small)]
+    assert set(coverage_subsets(1.0)[0]) == set(free_cells())
+    # The listed prefixes of the two shuffles at 0.25 and 0.75 (from RandomState(123)).
+    assert coverage_subsets(0.25) == (
+        [(6, 2), (2, 2), (2, 5), (2, 6), (6, 3), (3, 4)],
+        [(4, 4), (6, 6), (6, 3), (6, 2), (4, 2), (2, 1)],
+    )
+    assert coverage_subsets(0.75)[0][13:] == [(4, 4), (6, 1), (3, 2), (4, 5), (1, 1), (1, 2)]
+    assert coverage_subsets(0.75)[1][13:] == [(5, 6), (2, 6), (4, 1), (5, 3), (1, 5), (1, 2)]
     with pytest.raises(ValueError):
-        coverage_cells(0.0)
+        coverage_subsets(0.0)
 
 
-def test_observation_layout_and_seeded_reset():
-    env = MazeEnv()
-    obs, info = env.reset(seed=3)
-    assert obs.shape == (6,) and obs.dtype == np.float32 and info["is_success"] is False
-    assert np.allclose(obs[4:6], env.goal)
-    assert np.allclose(obs[2:4], 0.0)  # starts at rest
-    again, _ = MazeEnv().reset(seed=3)
-    assert np.array_equal(obs, again)
-    other, _ = MazeEnv().reset(seed=4)
-    assert not np.array_equal(obs, other)
+def test_reset_noise_matches_the_original():
+    env = MazeEnv(coverage=0.5)
+    offsets, goal_offsets, velocities, starts, goals = [], [], [], set(), set()
+    for seed in range(400):
+        obs, info = env.reset(seed=seed)
+        assert obs.shape == (6,) and obs.dtype == np.float32 and info["is_success"] is False
+        start, goal = env.cell_of(obs[:2]), env.cell_of(obs[4:6])
+        starts.add(start)
+        goals.add(goal)
+        offsets.append(obs[:2] - env.location_point(start))
+        goal_offsets.append(obs[4:6] - env.location_point(goal))
+        velocities.append(obs[2:4])
+    assert starts == STARTS_50 and goals == GOALS_50
+    offsets, goal_offsets, velocities = map(np.asarray, (offsets, goal_offsets, velocities))
+    for noise in (offsets, goal_offsets):  # U(-0.1, 0.1) per axis around the location's point
+        assert np.abs(noise).max() <= 0.1 + 1e-6 and np.abs(noise).max() > 0.09
+        assert np.allclose(noise.mean(0), 0, atol=0.01) and np.allclose(
+            noise.std(0), 0.2 / 12**0.5, atol=0.01
+        )
+    assert np.allclose(velocities.mean(0), 0, atol=0.02) and np.allclose(velocities.std(0), 0.1, atol=0.01)
+    # A location's point is 0.2 off the cell centre towards +row (-y) and +col (+x).
+    centre = env.maze.cell_rowcol_to_xy(np.array([2, 1]))
+    assert np.allclose(env.location_point((2, 1)) - centre, [LOCATION_OFFSET, -LOCATION_OFFSET])
+    again, _ = MazeEnv(coverage=0.5).reset(seed=3)
+    assert np.array_equal(env.reset(seed=3)[0], again)
 
 
-def test_coverage_restricts_start_and_goal_cells():
-    env = MazeEnv(coverage=0.25)
-    allowed = set(coverage_cells(0.25))
-    for seed in range(30):
-        obs, _ = env.reset(seed=seed)
-        start = tuple(int(v) for v in env.maze.cell_xy_to_rowcol(obs[:2]))
-        goal = tuple(int(v) for v in env.maze.cell_xy_to_rowcol(obs[4:6]))
-        assert start in allowed and goal in allowed and start != goal
+def test_start_and_goal_are_drawn_independently():
+    env = MazeEnv(coverage=1.0)
+    same = sum(env.cell_of(o[:2]) == env.cell_of(o[4:6]) for o in (env.reset(seed=s)[0] for s in range(1300)))
+    assert 20 <= same <= 80  # 1/26 of 1300 episodes = 50
 
 
 def test_horizon_truncates():
     env = MazeEnv()
-    env.reset(seed=0)
+    env.reset(seed=0, options={"reset_cell": (1, 1), "goal_cell": (6, 6)})
     for step in range(400):
         _, _, terminated, truncated, _ = env.step(np.zeros(2))
         assert not terminated
@@ -72,6 +138,45 @@ def test_expert_succeeds_and_success_ends_the_episode():
     assert successes >= 9
 
 
+def test_expert_waypoints_are_jittered_towards_the_centre():
+    env = MazeEnv()
+    obs, _ = env.reset(seed=0, options={"reset_cell": (1, 1), "goal_cell": (6, 6)})
+    expert = MazeExpert(seed=0)
+    expert.reset(env, obs)
+    assert len(expert.waypoints) > 5
+    for waypoint in expert.waypoints[:-1]:
+        cell = env.cell_of(waypoint)
+        off = waypoint - env.maze.cell_rowcol_to_xy(np.asarray(cell))
+        # point - U(0, 1) * 0.2 per axis: between the cell centre and its location point
+        assert 0 <= off[0] <= 0.2 and -0.2 <= off[1] <= 0
+    assert np.array_equal(expert.waypoints[-1], env.location_point((6, 6)))  # the goal cell's point
+
+
+def test_recorded_demonstrations_follow_the_original_protocol():
+    task = MAZE
+    env = task.make_env(**task.record_options)
+    expert = task.make_expert(seed=0)
+    kept, lengths, cells, settling = 0, [], set(), []
+    for seed in range(60):
+        episode = rollout(task, env, expert, seed)
+        assert len(episode) <= 600
+        if episode.success.any():
+            settling.append(len(episode) - int(np.argmax(episode.success)))
+        if keeps_episode(task, episode):
+            kept += 1
+            lengths.append(len(episode))
+            cells |= {env.cell_of(o[:2]) for o in episode.obs}
+            # Ended by the expert within 0.1 of the goal cell's point, inside the success radius.
+            assert episode.success[-1]
+        else:
+            assert len(episode) <= 75 or not episode.success[-1]
+    assert 0.7 <= kept / 60 <= 0.95  # the original keeps 84 %
+    assert min(lengths) > 75
+    assert 140 <= np.mean(lengths) <= 220  # the original: 185 per demonstration
+    assert 6 <= np.mean(settling) <= 16  # keeps moving inside the radius (~11 steps)
+    assert len(cells) >= 20  # the original's 100 demonstrations visit 24 of the 26 cells
+
+
 def test_get_set_state_continues_exactly():
     env_a, env_b = MazeEnv(), MazeEnv()
     env_a.reset(seed=5)
@@ -86,3 +191,23 @@ def test_get_set_state_continues_exactly():
         assert np.array_equal(out_a[0], out_b[0]) and out_a[1:4] == out_b[1:4]
         if out_a[2] or out_a[3]:
             assert np.array_equal(env_a.reset()[0], env_b.reset()[0])
+
+
+def test_restore_while_touching_a_wall_is_exact():
+    """The saved state is MuJoCo's full integration state (warm start included), so a ball
+    pressed against a wall continues bit for bit in float64 (qpos, qvel and time alone drift
+    in about half of these trials)."""
+    for trial in range(20):
+        env_a, env_b = MazeEnv(), MazeEnv()
+        env_a.reset(seed=trial, options={"reset_cell": (1, 1), "goal_cell": (6, 6)})
+        env_b.reset(seed=1000 + trial)
+        rng = np.random.default_rng(trial)
+        data_a, data_b = env_a.maze_env.point_env.data, env_b.maze_env.point_env.data
+        steps = 0
+        while not (data_a.ncon > 0 and steps > 30 + trial):  # pushed into the top-left corner
+            env_a.step(np.array([-1.0, 1.0]) + rng.normal(0, 0.3, 2))
+            steps += 1
+        env_b.set_state(env_a.get_state())
+        for action in rng.uniform(-1, 1, size=(100, 2)):
+            assert np.array_equal(env_a.step(action)[0], env_b.step(action)[0])
+            assert np.array_equal(data_a.qpos, data_b.qpos) and np.array_equal(data_a.qvel, data_b.qvel)

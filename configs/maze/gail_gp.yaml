@@ -11,9 +11,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: gail_gp
-  # The table's "3 layers, hidden 64" counts Linear layers of the tanh MLP (its PPO rows say
-  # "3 layers, hidden 64" = 2 hidden layers of 64 per method-facts), so 2 hidden layers of 64.
-  hidden_dims: [64, 64]
+  # As the original ran it on Maze (its code's discriminator, not the appendix table): a 64-wide
+  # input layer plus 4 tanh layers of 64, i.e. 5 hidden layers of 64.
+  hidden_dims: [64, 64, 64, 64, 64]
   learning_rate: 0.001      # eta_phi, constant
   batch_size: 128
   normalize_reward: false   # Maze uses the raw reward (the logit)
@@ -22,7 +22,7 @@ reward_model:
 ppo:
   n_envs: 32
   n_steps: 128
-  n_epochs: 5
+  n_epochs: 10              # the original's Maze GAIL runs use 10 PPO epochs (configs/maze/50/gail.yaml)
   n_minibatches: 32
   gamma: 0.99
   gae_lambda: 0.95

@@ -346,7 +346,12 @@ def _quiet_datasets() -> Iterator[None]:
 def keeps_episode(task: TaskSpec, episode: Episode) -> bool:
     """Whether a recorded episode is a demonstration: it reached the goal, or for return-judged
     tasks with `demo_min_return` it lasted the full horizon above that return; tasks with
-    neither (e.g. Sine) keep every episode."""
+    neither (e.g. Sine) keep every episode. `demo_length_bounds` (low, high) also require
+    low < length < high."""
+    if task.demo_length_bounds is not None:
+        low, high = task.demo_length_bounds
+        if not low < len(episode) < high:
+            return False
     if task.success_metric:
         return bool(episode.success[-1])
     if task.demo_min_return is not None:
@@ -358,6 +363,7 @@ def rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> Episode:
     """One episode of `expert` (reset / act) in `env` reset with `seed`."""
     obs, _ = env.reset(seed=seed)
     expert.reset(env, obs)
+    expert_done = getattr(expert, "episode_done", None)
     low, high = env.action_space.low, env.action_space.high
     obs_list, act_list, rew_list, succ_list = [], [], [], []
     obs_dtype = np.uint8 if task.is_image else np.float32
@@ -370,7 +376,7 @@ def rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> Episode:
         rew_list.append(reward)
         succ_list.append(bool(info.get("is_success", False)))
         obs = next_obs
-        if terminated or truncated:
+        if terminated or truncated or (expert_done is not None and expert_done(obs)):
             break
     episode = Episode(
         obs=np.stack(obs_list),
@@ -503,7 +509,8 @@ def _static_card_values(
 ) -> dict[str, Any]:
     from importlib.metadata import version
 
-    cells = getattr(env.unwrapped, "cells", None)
+    start_cells = getattr(env.unwrapped, "start_cells", None)
+    goal_cells = getattr(env.unwrapped, "goal_cells", None)
     action_noise = getattr(expert, "action_noise", (expert_kwargs or {}).get("action_noise"))
     command = [
         f"lerobot-drail-convert --task={task.name}",
@@ -525,8 +532,12 @@ def _static_card_values(
         "options": ", ".join(f"{k}={v}" for k, v in env_options.items()) or "none",
         "coverage": env_options.get("coverage", "n/a"),
         "noise": env_options.get("noise", "n/a"),
-        "coverage_cells": ", ".join(f"({i}, {j})" for i, j in cells) if cells is not None else "n/a",
-        "n_coverage_cells": len(cells) if cells is not None else "n/a",
+        "start_cells": _cell_list(start_cells),
+        "goal_cells": _cell_list(goal_cells),
+        "n_coverage_cells": len(start_cells) if start_cells is not None else "n/a",
+        "demo_length_bounds": (
+            "{} < length < {}".format(*task.demo_length_bounds) if task.demo_length_bounds else "n/a"
+        ),
         "action_noise": action_noise if action_noise is not None else "n/a",
         "expert_summary": getattr(expert, "summary", "n/a"),
         "demo_min_return": f"{task.demo_min_return:g}" if task.demo_min_return is not None else "n/a",
@@ -534,3 +545,7 @@ def _static_card_values(
         "lerobot_version": version("lerobot"),
         "codebase_version": CODEBASE_VERSION,
     }
+
+
+def _cell_list(cells: list[tuple[int, int]] | None) -> str:
+    return ", ".join(f"({i}, {j})" for i, j in sorted(cells)) if cells is not None else "n/a"

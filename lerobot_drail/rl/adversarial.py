@@ -160,7 +160,7 @@ def load_expert(cfg: TrainConfig, task: TaskSpec) -> ExpertTransitions:
         cfg.dataset.root,
         task=task,
         repo_id=cfg.dataset.repo_id,
-        trim_at_success=task.success_metric,
+        trim_at_success=task.trims_demos_at_success,
         max_transitions=cfg.dataset.max_transitions,
     )
 

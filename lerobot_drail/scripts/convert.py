@@ -177,7 +177,7 @@ def convert(cfg: ConvertConfig) -> None:
         f"load it with:\n"
         f"  from lerobot_drail.data.load import load_expert_transitions\n"
         f"  data = load_expert_transitions({str(summary.root)!r}"
-        f"{'' if task.success_metric else ', trim_at_success=False'})\n"
+        f"{'' if task.trims_demos_at_success else ', trim_at_success=False'})\n"
         f"  # or: LeRobotDataset({summary.repo_id!r}, root={str(summary.root)!r})"
     )
 

@@ -2,8 +2,16 @@
 
 Observation (6): x, y, vx, vy, goal x, goal y. Action (2): force on x and y in [-1, 1].
 Horizon 400; success when the ball is within 0.5 of the goal, which ends the episode.
-Start and goal are drawn from distinct free cells of an allowed subset (expert coverage)
-with PointMaze's uniform +-0.25 jitter inside each cell.
+
+The start and goal distributions are those of the paper's original D4RL-based env:
+- the 26 locations (the 25 free cells in (row, col) order, then the D4RL goal tile (6, 6))
+  are shuffled twice by `numpy.random.RandomState(123)`; at coverage c the first
+  `int(26 c)` locations of the first shuffle are the allowed start cells, those of the second
+  the allowed goal cells (two scattered subsets; start and goal are drawn independently, so they
+  may share a cell);
+- a location's point is 0.2 off the cell centre towards +row, +col (where the original's ball
+  sits at qpos = (row, col)); the ball starts at the point + U(-0.1, 0.1) per axis with
+  velocity N(0, 0.1^2) per axis, and the goal is its point + U(-0.1, 0.1) per axis.
 """
 
 from __future__ import annotations
@@ -16,13 +24,26 @@ import numpy as np
 from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE
 from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
-from lerobot_drail.tasks.base import TaskEnv
+from lerobot_drail.tasks.base import TaskEnv, get_mujoco_state, set_mujoco_state
 from lerobot_drail.tasks.registry import TaskSpec, register_task
 
 DESCRIPTION = "Maze (PointMaze medium): move the ball to the goal"
 SUCCESS_DISTANCE = 0.5
 HORIZON = 400
 COVERAGES = (0.25, 0.5, 0.75, 1.0)
+# The original's D4RL goal tile, appended after the sorted free cells.
+D4RL_GOAL_CELL = (6, 6)
+SUBSET_SEED = 123
+# Offset of a location's point from its cell centre, in (row, col) cells.
+LOCATION_OFFSET = 0.2
+RESET_POSITION_NOISE = 0.1  # uniform half-width, per axis
+RESET_VELOCITY_STD = 0.1
+GOAL_NOISE = 0.1  # uniform half-width, per axis
+# Expert recording (the original's demonstration script).
+DEMO_MAX_STEPS = 600
+DEMO_LENGTH_BOUNDS = (75, 600)  # kept when 75 < length < 600
+WAYPOINT_JITTER = 0.2  # intermediate waypoints: point - U(0, 1) * 0.2 per (row, col) axis
+WAYPOINT_RADIUS = 0.1  # advance to the next waypoint (and end a demonstration) within this
 
 Cell = tuple[int, int]
 
@@ -31,14 +52,19 @@ def free_cells(maze_map: list[list[int]] = MEDIUM_MAZE) -> list[Cell]:
     return [(i, j) for i, row in enumerate(maze_map) for j, v in enumerate(row) if v != 1]
 
 
+def locations(maze_map: list[list[int]] = MEDIUM_MAZE) -> list[Cell]:
+    """The original's 26 start/goal locations in its order: free cells sorted, the goal tile last."""
+    cells = sorted(free_cells(maze_map))
+    return [c for c in cells if c != D4RL_GOAL_CELL] + [D4RL_GOAL_CELL]
+
+
 def _neighbours(cell: Cell, free: set[Cell]) -> list[Cell]:
     i, j = cell
     return [c for c in ((i - 1, j), (i + 1, j), (i, j - 1), (i, j + 1)) if c in free]
 
 
 def grid_distances(target: Cell, maze_map: list[list[int]] = MEDIUM_MAZE) -> dict[Cell, int]:
-    """Shortest 4-connected path length from every free cell to `target` (value iteration on
-    a unit-cost grid, i.e. breadth-first search)."""
+    """Shortest 4-connected path length from every free cell to `target` (breadth-first search)."""
     free = set(free_cells(maze_map))
     dist = {target: 0}
     queue = deque([target])
@@ -51,35 +77,46 @@ def grid_distances(target: Cell, maze_map: list[list[int]] = MEDIUM_MAZE) -> dic
     return dist
 
 
-def coverage_cells(coverage: float, maze_map: list[list[int]] = MEDIUM_MAZE) -> list[Cell]:
-    """The fixed cell subset of an expert coverage level.
+def coverage_subsets(coverage: float) -> tuple[list[Cell], list[Cell]]:
+    """(start cells, goal cells) allowed at an expert coverage level, in shuffle order.
 
-    Free cells are ordered by grid distance from the top-left free cell (ties by row, then
-    column) and the first floor(coverage * n_free) are kept: 6/13/19/26 of the 26 cells for
-    25/50/75/100 %. The subset is a connected region, so lower coverage means demonstrations
-    that never visit the far part of the maze.
+    6/13/19/26 cells each at 25/50/75/100 %; lower coverages are prefixes of higher ones.
     """
     if not 0 < coverage <= 1:
         raise ValueError(f"coverage must be in (0, 1], got {coverage}")
-    cells = free_cells(maze_map)
-    dist = grid_distances(cells[0], maze_map)
-    ordered = sorted(cells, key=lambda c: (dist[c], c))
-    n = max(2, int(coverage * len(cells) + 1e-9))
-    return ordered[:n]
+    locs = np.asarray(locations())
+    rng = np.random.RandomState(SUBSET_SEED)
+    n = int(len(locs) * coverage)
+    if n < 1:
+        raise ValueError(f"coverage {coverage} allows no location (at least {1 / len(locs):.3f} needed)")
+    starts = [tuple(int(v) for v in c) for c in rng.permutation(locs)[:n]]
+    goals = [tuple(int(v) for v in c) for c in rng.permutation(locs)[:n]]
+    return starts, goals
 
 
 class MazeEnv(TaskEnv):
-    """Episodic PointMaze on the medium layout with the paper's protocol."""
+    """Episodic PointMaze on the medium layout with the paper's protocol.
+
+    `horizon` and `terminate_on_success` exist for recording demonstrations, which run up to
+    600 steps and are ended by the expert rather than by the env's success flag.
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
 
-    def __init__(self, coverage: float = 1.0, render_mode: str | None = None):
-        super().__init__(HORIZON, DESCRIPTION, render_mode)
+    def __init__(
+        self,
+        coverage: float = 1.0,
+        horizon: int = HORIZON,
+        terminate_on_success: bool = True,
+        render_mode: str | None = None,
+    ):
+        super().__init__(horizon, DESCRIPTION, render_mode)
         self.maze_env = PointMazeEnv(
             maze_map=MEDIUM_MAZE, render_mode=render_mode, continuing_task=True, reset_target=False
         )
         self.coverage = coverage
-        self.cells = coverage_cells(coverage)
+        self.terminate_on_success = terminate_on_success
+        self.start_cells, self.goal_cells = coverage_subsets(coverage)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / self.maze_env.point_env.dt)}
@@ -93,36 +130,46 @@ class MazeEnv(TaskEnv):
     def goal(self) -> np.ndarray:
         return self.maze_env.goal
 
-    def _obs(self, point_obs: np.ndarray) -> np.ndarray:
-        return np.concatenate([point_obs, self.maze_env.goal])
+    def location_point(self, cell: Cell) -> np.ndarray:
+        """The xy point of a location: `LOCATION_OFFSET` off the cell centre towards +row, +col."""
+        return cell_point(self.maze, cell)
+
+    def cell_of(self, xy: np.ndarray) -> Cell:
+        return tuple(int(v) for v in self.maze.cell_xy_to_rowcol(np.asarray(xy, dtype=np.float64)))
+
+    def _obs(self) -> np.ndarray:
+        data = self.maze_env.point_env.data
+        return np.concatenate([data.qpos, data.qvel, self.maze_env.goal])
 
     def _reset_sim(self, options: dict[str, Any] | None) -> np.ndarray:
-        seeded = self._np_random_seed_pending
-        self._np_random_seed_pending = None
         options = options or {}
-        goal_cell = options.get("goal_cell")
+        rng = self.np_random
         reset_cell = options.get("reset_cell")
-        if goal_cell is None:
-            goal_cell = self.cells[self.np_random.integers(len(self.cells))]
+        goal_cell = options.get("goal_cell")
         if reset_cell is None:
-            others = [c for c in self.cells if c != tuple(goal_cell)]
-            reset_cell = others[self.np_random.integers(len(others))]
-        obs_dict, _ = self.maze_env.reset(
-            seed=seeded, options={"goal_cell": np.asarray(goal_cell), "reset_cell": np.asarray(reset_cell)}
+            reset_cell = self.start_cells[rng.integers(len(self.start_cells))]
+        qpos = self.location_point(tuple(reset_cell)) + rng.uniform(
+            -RESET_POSITION_NOISE, RESET_POSITION_NOISE, 2
         )
-        self._last_obs = self._obs(obs_dict["observation"])
-        return self._last_obs
+        qvel = rng.normal(0.0, RESET_VELOCITY_STD, 2)
+        if goal_cell is None:
+            goal_cell = self.goal_cells[rng.integers(len(self.goal_cells))]
+        goal = self.location_point(tuple(goal_cell)) + rng.uniform(-GOAL_NOISE, GOAL_NOISE, 2)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        # The inner PointMaze env is seeded from the same seed, for its in-cell jitter.
-        self._np_random_seed_pending = seed
-        return super().reset(seed=seed, options=options)
+        point = self.maze_env.point_env
+        point.reset()
+        point.set_state(qpos, qvel)
+        self.maze_env.goal = goal
+        self.maze_env.reset_pos = qpos.copy()
+        self.maze_env.update_target_site_pos()
+        self._last_obs = self._obs()
+        return self._last_obs
 
     def _step_sim(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool]:
         obs_dict, _, _, _, _ = self.maze_env.step(action)
-        self._last_obs = self._obs(obs_dict["observation"])
+        self._last_obs = self._obs()
         success = bool(np.linalg.norm(obs_dict["achieved_goal"] - self.maze_env.goal) <= SUCCESS_DISTANCE)
-        return self._last_obs, float(success), success, success
+        return self._last_obs, float(success), success, success and self.terminate_on_success
 
     def render(self):
         return self.maze_env.render()
@@ -131,14 +178,11 @@ class MazeEnv(TaskEnv):
         self.maze_env.close()
 
     def _sim_state(self) -> dict[str, Any]:
-        data = self.maze_env.point_env.data
+        point = self.maze_env.point_env
         return {
-            "qpos": data.qpos.copy(),
-            "qvel": data.qvel.copy(),
-            "time": float(data.time),
+            "mujoco": get_mujoco_state(point.model, point.data),
             "goal": self.maze_env.goal.copy(),
             "reset_pos": self.maze_env.reset_pos.copy(),
-            "maze_np_random": self.maze_env.np_random.bit_generator.state,
             "last_obs": self._last_obs.copy(),
         }
 
@@ -146,21 +190,30 @@ class MazeEnv(TaskEnv):
         self.maze_env.goal = np.asarray(state["goal"], dtype=np.float64)
         self.maze_env.reset_pos = np.asarray(state["reset_pos"], dtype=np.float64)
         self.maze_env.update_target_site_pos()
-        self.maze_env.np_random.bit_generator.state = state["maze_np_random"]
         point = self.maze_env.point_env
-        point.set_state(np.asarray(state["qpos"]), np.asarray(state["qvel"]))
-        point.data.time = state["time"]
+        set_mujoco_state(point.model, point.data, state["mujoco"])
         self._last_obs = np.asarray(state["last_obs"], dtype=np.float64)
 
 
-class MazeExpert:
-    """Grid planner + PD waypoint controller.
+def cell_point(
+    maze: Any, cell: Cell, offset: tuple[float, float] = (LOCATION_OFFSET, LOCATION_OFFSET)
+) -> np.ndarray:
+    """The xy of `cell`'s centre moved by `offset` (row, col) cells; +row is -y, +col is +x."""
+    centre = maze.cell_rowcol_to_xy(np.asarray(cell))
+    scale = maze.maze_size_scaling
+    return centre + scale * np.array([offset[1], -offset[0]])
 
-    At reset, the planner walks the shortest cell path from the start cell to the goal cell;
-    its waypoints are the centres of the cells after the start, then the goal itself. The
-    controller outputs a = clip(10 (waypoint - pos) - vel, -1, 1) and moves to the next
-    waypoint within 0.1 of the current one. Optional Gaussian action noise (the paper's data
-    used std 0.5) is added before clipping; the noisy action is the one executed and recorded.
+
+class MazeExpert:
+    """The original's demonstrator: grid planner + PD waypoint controller.
+
+    At reset the planner walks the shortest cell path from the start cell to the goal cell.
+    Each intermediate cell's waypoint is its location point minus U(0, 1) * 0.2 per (row, col)
+    axis (fresh per waypoint); the last waypoint is the goal cell's point (not the jittered
+    goal). The controller outputs a = clip(10 (w - p) - v, -1, 1) and moves to the next waypoint
+    within 0.1 of the current one. Gaussian action noise (std 0.5 in the paper's data) is added
+    before clipping; the noisy action is executed and recorded. `episode_done` is true once the
+    ball is within 0.1 of the last waypoint: a demonstration ends there, not at the env's success.
     """
 
     def __init__(self, action_noise: float = 0.5, kp: float = 10.0, kd: float = 1.0, seed: int | None = None):
@@ -173,25 +226,34 @@ class MazeExpert:
     def reset(self, env: TaskEnv, obs: np.ndarray) -> None:
         env = env.unwrapped
         assert isinstance(env, MazeEnv), "MazeExpert drives a MazeEnv"
-        maze = env.maze
-        start = tuple(int(v) for v in maze.cell_xy_to_rowcol(obs[:2]))
-        goal_xy = np.asarray(obs[4:6], dtype=np.float64)
-        goal = tuple(int(v) for v in maze.cell_xy_to_rowcol(goal_xy))
+        start = env.cell_of(obs[:2])
+        goal = env.cell_of(obs[4:6])
         dist = grid_distances(goal)
         free = set(dist)
         path = [start]
         while path[-1] != goal:
             path.append(min(_neighbours(path[-1], free), key=lambda c: (dist[c], c)))
-        self.waypoints = [maze.cell_rowcol_to_xy(np.asarray(c)) for c in path[1:-1]] + [goal_xy]
+        self.waypoints = [
+            cell_point(env.maze, cell, tuple(LOCATION_OFFSET - WAYPOINT_JITTER * self.rng.uniform(0, 1, 2)))
+            for cell in path[1:-1]
+        ] + [env.location_point(goal)]
+
+    def _advance(self, pos: np.ndarray) -> None:
+        while len(self.waypoints) > 1 and np.linalg.norm(self.waypoints[0] - pos) < WAYPOINT_RADIUS:
+            self.waypoints.pop(0)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         pos, vel = obs[:2].astype(np.float64), obs[2:4].astype(np.float64)
-        while len(self.waypoints) > 1 and np.linalg.norm(self.waypoints[0] - pos) < 0.1:
-            self.waypoints.pop(0)
+        self._advance(pos)
         action = self.kp * (self.waypoints[0] - pos) - self.kd * vel
         if self.action_noise > 0:
             action = action + self.rng.normal(0.0, self.action_noise, size=2)
         return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def episode_done(self, obs: np.ndarray) -> bool:
+        pos = obs[:2].astype(np.float64)
+        self._advance(pos)
+        return len(self.waypoints) == 1 and bool(np.linalg.norm(self.waypoints[0] - pos) < WAYPOINT_RADIUS)
 
 
 MAZE = register_task(
@@ -208,9 +270,11 @@ MAZE = register_task(
         make_env=MazeEnv,
         make_expert=MazeExpert,
         success_metric=True,
-        record_options={"coverage": 0.5},
+        record_options={"coverage": 0.5, "horizon": DEMO_MAX_STEPS, "terminate_on_success": False},
         train_options={"coverage": 1.0},
         default_episodes=100,
+        demo_length_bounds=DEMO_LENGTH_BOUNDS,
+        trim_demos_at_success=False,
         dataset_card="maze.md",
     )
 )

@@ -12,7 +12,11 @@ from lerobot_drail.tasks.base import BatchedEnv, TaskEnv
 
 
 class Expert(Protocol):
-    """A demonstrator: `reset` at the start of each episode, then `act` every step."""
+    """A demonstrator: `reset` at the start of each episode, then `act` every step.
+
+    An expert may also define `episode_done(obs) -> bool`: recording then ends the episode at
+    the first observation for which it is true, before the env would (e.g. Maze's settling).
+    """
 
     def reset(self, env: TaskEnv, obs: np.ndarray) -> None: ...
 
@@ -52,6 +56,11 @@ class TaskSpec:
     # Return-judged tasks (e.g. Walker): demonstrations keep only full-horizon episodes whose
     # return exceeds this.
     demo_min_return: float | None = None
+    # Demonstrations are kept only when low < length < high (Maze: 75 < length < 600).
+    demo_length_bounds: tuple[int, int] | None = None
+    # Whether the adversarial learners cut each demonstration after its first success
+    # (None: when the task has a success metric). Maze's demonstrations are used whole.
+    trim_demos_at_success: bool | None = None
     dataset_card: str | None = None  # file name in datasets_cards/
     # Pixel tasks: observations are uint8 arrays of this (channels, height, width) shape and
     # `obs_names` names the channels (e.g. the stacked frames); None for vector observations.
@@ -60,6 +69,10 @@ class TaskSpec:
     @property
     def is_image(self) -> bool:
         return self.image_shape is not None
+
+    @property
+    def trims_demos_at_success(self) -> bool:
+        return self.success_metric if self.trim_demos_at_success is None else self.trim_demos_at_success
 
     @property
     def obs_dim(self) -> int:
