@@ -211,3 +211,39 @@ def test_restore_while_touching_a_wall_is_exact():
         for action in rng.uniform(-1, 1, size=(100, 2)):
             assert np.array_equal(env_a.step(action)[0], env_b.step(action)[0])
             assert np.array_equal(data_a.qpos, data_b.qpos) and np.array_equal(data_a.qvel, data_b.qvel)
+
+
+def test_breakdown_rebuilds_each_episode_from_its_seed():
+    import importlib.util
+    from pathlib import Path
+
+    import torch
+
+    from lerobot_drail.evaluation import evaluate_policy
+
+    spec = importlib.util.spec_from_file_location(
+        "maze_breakdown", Path(__file__).parents[1] / "scripts" / "maze_breakdown.py"
+    )
+    maze_breakdown = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(maze_breakdown)
+
+    class ZeroPolicy:
+        def reset(self) -> None:
+            pass
+
+        def select_action(self, batch):
+            return torch.zeros(batch["observation.state"].shape[0], 2)
+
+    info = evaluate_policy(ZeroPolicy(), MAZE, n_episodes=80, seed=1000, n_envs=8)
+    rows = maze_breakdown.episode_cells(info)
+    result = maze_breakdown.breakdown(rows, coverage=0.5)
+    assert result["overall"]["n"] == 80
+    assert sum(g["n"] for g in result["by_demonstrated_cells"].values()) == 80
+    by_path = result["by_path_length"]
+    assert sum(g["n"] for g in by_path.values()) == 80
+    # Standing still always succeeds when start and goal share a cell (within 0.28 < 0.5), at
+    # most by drifting into a neighbouring cell's goal, and never farther.
+    assert by_path["0"]["n"] > 0 and by_path["0"]["pc_success"] == 100.0
+    assert by_path["1-3"]["pc_success"] < 10
+    assert all(g["pc_success"] in (0.0, None) for k, g in by_path.items() if k in ("4-6", "7-9", "10+"))
+    assert "| neither demonstrated |" in maze_breakdown.markdown(result, "eval_info.json")
