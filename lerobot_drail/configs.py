@@ -33,6 +33,13 @@ class DatasetSettings:
     root: str | None = None  # default: $HF_LEROBOT_HOME/<repo_id>
     repo_id: str | None = None  # default: lerobot_drail/<task>_expert
     max_transitions: int | None = None  # keep only the first N transitions (data-efficiency runs)
+    # Keep a random int(N * fraction) of the (trimmed) transitions, drawn with the run's seed:
+    # the original code's trajectory fraction (--traj-frac; AntReach runs use 0.5).
+    fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.fraction <= 1.0:
+            raise ValueError(f"dataset.fraction must be in (0, 1], got {self.fraction}")
 
 
 @dataclass

@@ -282,6 +282,48 @@ def test_max_transitions(synthetic_dataset):
     assert len(load_expert_transitions(synthetic_dataset, trim_at_success=False, max_transitions=7)) == 7
 
 
+def test_fraction_subsamples_trimmed_transitions(synthetic_dataset):
+    # The original's trajectory fraction: a seeded random int(N * f) of the trimmed transitions.
+    full = load_expert_transitions(synthetic_dataset)
+    half = load_expert_transitions(synthetic_dataset, fraction=0.5, fraction_seed=3)
+    assert len(full) == 6 and len(half) == 3
+    rows = {tuple(r) for r in torch.cat([full.obs, full.actions], 1).tolist()}
+    picked = [tuple(r) for r in torch.cat([half.obs, half.actions], 1).tolist()]
+    assert set(picked) <= rows and len(set(picked)) == 3  # without replacement, from the trimmed set
+    again = load_expert_transitions(synthetic_dataset, fraction=0.5, fraction_seed=3)
+    assert torch.equal(again.obs, half.obs)  # same seed, same subset
+    assert half.episode_index.tolist() == sorted(half.episode_index.tolist())  # recording order
+    others = {
+        tuple(load_expert_transitions(synthetic_dataset, fraction=0.5, fraction_seed=s).obs[:, 0].tolist())
+        for s in range(10)
+    }
+    assert len(others) > 1  # the seed picks the subset
+    assert len(load_expert_transitions(synthetic_dataset, trim_at_success=False, fraction=0.5)) == 6
+    for bad in (0.0, -0.5, 1.5):
+        with pytest.raises(DatasetError, match="fraction"):
+            load_expert_transitions(synthetic_dataset, fraction=bad)
+
+
+def test_dataset_settings_fraction_is_checked():
+    from lerobot_drail.configs import DatasetSettings
+
+    assert DatasetSettings().fraction == 1.0
+    with pytest.raises(ValueError, match="fraction"):
+        DatasetSettings(fraction=0.0)
+
+
+def test_trainers_pass_fraction_and_seed(monkeypatch):
+    import lerobot_drail.rl.adversarial as adversarial
+    from lerobot_drail.configs import DatasetSettings, TrainConfig
+    from lerobot_drail.tasks import get_task
+
+    seen = {}
+    monkeypatch.setattr(adversarial, "load_expert_transitions", lambda root, **kw: seen.update(kw))
+    cfg = TrainConfig(task="ant_reach", seed=7, dataset=DatasetSettings(root="x", fraction=0.5))
+    adversarial.load_expert(cfg, get_task("ant_reach"))
+    assert seen["fraction"] == 0.5 and seen["fraction_seed"] == 7
+
+
 def test_error_missing_root(tmp_path):
     with pytest.raises(DatasetError, match=r"no dataset at .*lerobot-drail-convert --task=maze"):
         load_expert_transitions(tmp_path / "nope", task=MAZE)

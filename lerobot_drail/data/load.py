@@ -60,6 +60,8 @@ def load_expert_transitions(
     repo_id: str | None = None,
     trim_at_success: bool = True,
     max_transitions: int | None = None,
+    fraction: float = 1.0,
+    fraction_seed: int = 0,
 ) -> ExpertTransitions:
     """Read the expert dataset at `root` into tensors.
 
@@ -74,6 +76,7 @@ def load_expert_transitions(
     root = Path(root)
     if max_transitions is not None and max_transitions <= 0:
         raise DatasetError(f"max_transitions must be positive, got {max_transitions}")
+    check_fraction(fraction)
     info = _read_info(root, task)
     features = info.get("features", {})
     is_image = task.is_image if task is not None else IMAGE_KEY in features and OBS_KEY not in features
@@ -120,6 +123,11 @@ def load_expert_transitions(
         keep = _until_first_success(episode, success.astype(bool))
     if max_transitions is not None:
         keep &= np.cumsum(keep) <= max_transitions
+    if fraction < 1.0:
+        kept = np.flatnonzero(keep)
+        chosen = np.random.default_rng(fraction_seed).permutation(len(kept))[: int(len(kept) * fraction)]
+        keep = np.zeros_like(keep)
+        keep[kept[chosen]] = True
     if not keep.any():
         why = " (no episode ever reaches next.success)" if trim_at_success else ""
         raise DatasetError(f"dataset {root} has no transitions left after trimming{why}")
@@ -134,6 +142,14 @@ def load_expert_transitions(
         repo_id=repo_id or default_repo_id(root),
         fps=info.get("fps"),
     )
+
+
+def check_fraction(fraction: float) -> float:
+    """`fraction` as a float, or DatasetError unless 0 < fraction <= 1."""
+    fraction = float(fraction)
+    if not 0.0 < fraction <= 1.0:
+        raise DatasetError(f"fraction must be in (0, 1], got {fraction}")
+    return fraction
 
 
 def _image_shape(root: Path, features: dict, task: TaskSpec | None) -> tuple[int, int, int]:

@@ -162,6 +162,8 @@ def load_expert(cfg: TrainConfig, task: TaskSpec) -> ExpertTransitions:
         repo_id=cfg.dataset.repo_id,
         trim_at_success=task.success_metric,
         max_transitions=cfg.dataset.max_transitions,
+        fraction=cfg.dataset.fraction,
+        fraction_seed=cfg.seed,
     )
 
 

@@ -114,6 +114,8 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
         repo_id=cfg.dataset.repo_id,
         trim_at_success=False,
         max_transitions=cfg.dataset.max_transitions,
+        fraction=cfg.dataset.fraction,
+        fraction_seed=cfg.seed,
     )
     stats = dataset_stats(expert)
     policy, preprocessor, postprocessor = configure_offline_policy(cfg, task, stats)
