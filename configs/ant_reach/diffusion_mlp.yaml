@@ -2,6 +2,10 @@
 # method-facts sections 2, 5). Offline: no reward model, no environment interaction.
 #   lerobot-drail-train --config_path=configs/ant_reach/diffusion_mlp.yaml
 task: ant_reach
+dataset:
+  # 0.4 = the original's traj-frac 0.5 times its traj-val-ratio 0.2 hold-out (the held-out 20 %
+  # only gives a logged validation loss, so training sees 40 % of the transitions).
+  fraction: 0.4
 seed: 1
 reward_model: null
 policy:

@@ -1,6 +1,10 @@
 # DRAIL on AntReach with the paper's hyperparameters (appendix tables; method-facts sections 1-3).
 # Expert data: about 10000 transitions of successful episodes at noise 0.00 (lerobot-drail-convert --task=ant_reach); training and evaluation at the task's train_options (noise 0.03).
 task: ant_reach
+dataset:
+  # A random half of the (trimmed) expert transitions, drawn with the run seed: the original
+  # run configs' traj-frac 0.5 (configs/ant/0.03/*.yaml in NVlabs/DRAIL).
+  fraction: 0.5
 total_env_steps: 10000000
 seed: 1
 policy:
@@ -14,7 +18,7 @@ reward_model:
   # The table's "5 layers, hidden 1024": effective hidden layers as in method-facts section 1.
   hidden_dims: [1024, 1024, 1024]
   label_dim: 10
-  learning_rate: 0.001      # eta_phi, constant
+  learning_rate: 0.0002     # eta_phi, constant (the original run config configs/ant/0.03/drail.yaml: disc-lr 2e-4)
   batch_size: 128
   normalize_reward: true    # divided by the running return std (method-facts section 1)
   reward_offset: 0.0    # none
@@ -27,7 +31,7 @@ ppo:
   gae_lambda: 0.95
   clip_range: 0.2
   value_coef: 0.5
-  entropy_coef: 0.001
+  entropy_coef: 0.003      # the original run config: entropy-coef 0.003 (0.001 in the paper's table)
 eval:
   n_episodes: 100
   n_envs: 10

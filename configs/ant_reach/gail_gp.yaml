@@ -1,6 +1,10 @@
 # GAIL-GP on AntReach with the paper's hyperparameters (appendix tables; method-facts sections 1-3).
 # Expert data: about 10000 transitions of successful episodes at noise 0.00 (lerobot-drail-convert --task=ant_reach); training and evaluation at the task's train_options (noise 0.03).
 task: ant_reach
+dataset:
+  # A random half of the (trimmed) expert transitions, drawn with the run seed: the original
+  # run configs' traj-frac 0.5 (configs/ant/0.03/*.yaml in NVlabs/DRAIL).
+  fraction: 0.5
 total_env_steps: 10000000
 seed: 1
 policy:

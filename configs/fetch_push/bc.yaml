@@ -3,6 +3,10 @@
 # evaluated at the task's train_options (noise 1.50).
 #   lerobot-drail-train --config_path=configs/fetch_push/bc.yaml
 task: fetch_push
+dataset:
+  # The original trains BC on 80 % of the transitions (traj-val-ratio 0.2; the held-out part
+  # only gives a logged validation loss).
+  fraction: 0.8
 seed: 1
 reward_model: null
 policy:

@@ -15,7 +15,7 @@ policy:
   clip_sample: 1.0          # predicted clean action clamped to the action range [-1, 1]
   optimizer_lr: 0.0001      # decayed linearly to 0 over all steps
   grad_clip_norm: 0.5
-epochs: 10000
+epochs: 15000              # the original run config: bc-num-epochs 15000
 batch_size: 128
 # Sampling the full chain is slow on CPU (one 100-episode evaluation takes tens of minutes):
 # evaluate only at the end by default.

@@ -7,7 +7,7 @@ seed: 1
 policy:
   type: ppo
   hidden_dims: [256, 256]
-  optimizer_lr: 0.0002      # eta_pi, decayed linearly to 0
+  optimizer_lr: 0.0001      # eta_pi, decayed linearly to 0 (the original run config: lr 1e-4)
   optimizer_eps: 1.0e-12
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:

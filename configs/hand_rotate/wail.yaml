@@ -22,7 +22,7 @@ reward_model:
 ppo:
   n_envs: 32
   n_steps: 128
-  n_epochs: 5
+  n_epochs: 10              # the original run config (configs/hand/1.50/wail.yaml): num-epochs 10
   n_minibatches: 32
   gamma: 0.99
   gae_lambda: 0.95

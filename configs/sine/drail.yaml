@@ -1,33 +1,33 @@
 # DRAIL on the Sine toy (paper section "Reward function visualization"; method-facts sections 1, 3, 4).
-# The paper's appendix tables have no Sine column: values marked "open" are not given by the paper
-# and follow its Maze column (the other low-dimensional task).
+# The paper's appendix tables have no Sine column: the values follow the authors' run config
+# (NVlabs/DRAIL configs/sine/*.yaml) and their code's defaults (docs/protocol-audit.md, Sine).
 task: sine
 total_env_steps: 5000000    # the paper's Sine budget; a reward-map run can be much shorter
 seed: 1
 policy:
   type: ppo
-  hidden_dims: [64, 64]     # open (Maze: 2 hidden layers of 64)
-  optimizer_lr: 0.0001      # eta_pi, decayed linearly to 0 (open; Maze value)
+  hidden_dims: [64, 64]     # the original default ppo-hidden-dim 64, 2 layers
+  optimizer_lr: 0.000001    # eta_pi, decayed linearly to 0 (the original run config configs/sine: lr 1e-6)
   optimizer_eps: 1.0e-12
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: drail
-  hidden_dims: [128, 128, 128]   # open (Maze: 3 hidden layers of 128)
+  hidden_dims: [128, 128, 128]   # the original defaults (discrim-num-unit 128, discrim-depth 4), counted as in method-facts
   label_dim: 1              # method-facts: |c| = 1 for Sine
-  learning_rate: 0.001      # eta_phi, constant (open; Maze value)
+  learning_rate: 0.001      # eta_phi, constant (the original run config: disc-lr 1e-3)
   batch_size: 128
   normalize_reward: true    # Sine divides the reward by the running std of the discounted return
   reward_offset: 0.0
 ppo:
   n_envs: 32
   n_steps: 128
-  n_epochs: 5               # open (Maze: 5)
+  n_epochs: 10              # the original run config: num-epochs 10
   n_minibatches: 32
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
   value_coef: 0.5
-  entropy_coef: 0.0001      # open (Maze: 1e-4)
+  entropy_coef: 0.001       # the original run config: entropy-coef 0.001
 eval:
   n_episodes: 100
   n_envs: 10

@@ -1,19 +1,19 @@
 # GAIL on the Sine toy (paper section "Reward function visualization"; method-facts sections 2, 3, 4).
-# The paper's appendix tables have no Sine column: values marked "open" are not given by the paper
-# and follow its Maze column (the other low-dimensional task).
+# The paper's appendix tables have no Sine column: the values follow the authors' run config
+# (NVlabs/DRAIL configs/sine/*.yaml) and their code's defaults (docs/protocol-audit.md, Sine).
 task: sine
 total_env_steps: 5000000    # the paper's Sine budget; a reward-map run can be much shorter
 seed: 1
 policy:
   type: ppo
-  hidden_dims: [64, 64]     # open (Maze: 2 hidden layers of 64)
-  optimizer_lr: 0.0001      # eta_pi, decayed linearly to 0 (open; Maze value)
+  hidden_dims: [64, 64]     # the original default ppo-hidden-dim 64, 2 layers
+  optimizer_lr: 0.000001    # eta_pi, decayed linearly to 0 (the original run config configs/sine: lr 1e-6)
   optimizer_eps: 1.0e-12
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: gail
-  hidden_dims: [64, 64]     # tanh MLP of width 64 (method-facts); depth open (Maze: 2 hidden layers)
-  learning_rate: 0.001      # eta_phi, constant (open; Maze value)
+  hidden_dims: [64, 64, 64, 64]   # the original GAIL defaults discrim-depth 4, width 64 (as on FetchPush)
+  learning_rate: 0.001      # eta_phi, constant (the original run config: disc-lr 1e-3)
   batch_size: 128
   # The reward-return normalisation is listed for DRAIL on Sine; the same is used here so that
   # only the discriminator differs between the two runs (open for GAIL).
@@ -22,13 +22,13 @@ reward_model:
 ppo:
   n_envs: 32
   n_steps: 128
-  n_epochs: 5               # open (Maze: 5)
+  n_epochs: 10              # the original run config: num-epochs 10
   n_minibatches: 32
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
   value_coef: 0.5
-  entropy_coef: 0.0001      # open (Maze: 1e-4)
+  entropy_coef: 0.001       # the original run config: entropy-coef 0.001
 eval:
   n_episodes: 100
   n_envs: 10

@@ -14,7 +14,7 @@ reward_model:
   # The table's "5 layers, hidden 1024": effective hidden layers as in method-facts section 1.
   hidden_dims: [1024, 1024, 1024]
   label_dim: 10
-  learning_rate: 0.0002      # eta_phi, constant
+  learning_rate: 0.0001      # eta_phi, constant (the original run config configs/walker/5traj/drail.yaml: disc-lr 1e-4)
   batch_size: 128
   normalize_reward: true    # divided by the running return std (method-facts section 1)
   reward_offset: 20.0    # +20 on every reward (method-facts section 2)

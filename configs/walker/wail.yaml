@@ -14,7 +14,8 @@ reward_model:
   # Same tanh MLP as GAIL's discriminator, no sigmoid.
   hidden_dims: [64, 64, 64, 64]
   optimizer: rmsprop
-  learning_rate: 8e-07      # eta_phi, constant
+  state_only: true    # the original run config: action-input False (the critic sees the state only)
+  learning_rate: 5e-07      # eta_phi, constant (the original run config: disc-lr 5e-7)
   epsilon: 0.01    # L2 transport regulariser (the architecture table gives 0.1; method-facts (the runs) 0.01)
   batch_size: 128
   normalize_reward: true    # the task's DRAIL choice (the paper leaves the baselines open)
