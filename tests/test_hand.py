@@ -10,6 +10,7 @@ from lerobot_drail.tasks.hand import (
     SUCCESS_ROTATION,
     HandRotateEnv,
     initial_range,
+    position_std,
     rotation_error,
     target_range,
     z_angle,
@@ -89,7 +90,8 @@ def test_reset_is_seeded():
 
 
 @pytest.mark.parametrize("noise", [1.0, 2.0])
-def test_initial_and_target_rotations_in_scaled_ranges(noise):
+def test_initial_and_target_rotations_in_fixed_ranges(noise):
+    # As in the authors' code the noise level does not change the rotation ranges.
     env = HandRotateEnv(noise=noise)
     drawn, settled, targets = [], [], []
     for seed in range(80):
@@ -106,15 +108,39 @@ def test_initial_and_target_rotations_in_scaled_ranges(noise):
         assert values.min() < low + 0.1 * span and values.max() > high - 0.1 * span
     # The block starts near its drawn rotation (the hand settles for 10 steps first).
     assert np.abs(np.array(settled) - np.array(drawn)).max() < 0.3
-    assert initial_range(noise) == pytest.approx((-noise * np.pi / 12, noise * np.pi / 12))
-    assert target_range(noise) == pytest.approx(
-        (np.pi / 2 - noise * np.pi / 6, np.pi / 2 + noise * np.pi / 6)
-    )
+    assert initial_range(noise) == pytest.approx((-np.pi / 12, np.pi / 12))
+    assert target_range(noise) == pytest.approx((np.pi / 3, 2 * np.pi / 3))
 
 
-@pytest.mark.parametrize("noise", [0, -1.0, 3.5, float("nan")])
+def test_noise_scales_only_the_position_jitter(monkeypatch):
+    # The authors' code multiplies only the N(0, 0.005^2) position jitter by the noise ratio.
+    assert position_std(1.0) == pytest.approx(0.005) and position_std(2.0) == pytest.approx(0.01)
+    envs = {noise: HandRotateEnv(noise=noise) for noise in (1.0, 2.0)}
+    utils = envs[1.0].hand._utils
+    original, drawn = utils.set_joint_qpos, []
+
+    def record(model, data, name, value):
+        if name == "object:joint":
+            drawn.append(np.array(value, dtype=np.float64))
+        return original(model, data, name, value)
+
+    monkeypatch.setattr(utils, "set_joint_qpos", record)
+    rest = envs[1.0].hand._object_qpos[:3].copy()
+    for seed in range(10):
+        offsets, angles = {}, {}
+        for noise, env in envs.items():
+            drawn.clear()
+            env.reset(seed=seed)
+            offsets[noise] = drawn[0][:3] - rest
+            angles[noise] = (env.hand.initial_angle, env.hand.target_angle)
+        assert angles[1.0] == angles[2.0]  # same seed: the same rotations at both levels
+        np.testing.assert_allclose(offsets[2.0], 2.0 * offsets[1.0], rtol=1e-9, atol=1e-12)
+        assert np.abs(offsets[1.0]).max() > 0
+
+
+@pytest.mark.parametrize("noise", [0, -1.0, float("nan"), float("inf")])
 def test_noise_out_of_range_is_rejected(noise):
-    with pytest.raises(ValueError, match=r"noise must be in \(0, 3\]"):
+    with pytest.raises(ValueError, match=r"noise must be a finite number > 0"):
         HandRotateEnv(noise=noise)
 
 

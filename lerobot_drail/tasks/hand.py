@@ -25,12 +25,15 @@ the quaternions' signs); the target is a pure z rotation. Success when the error
 0.1 rad, which ends the episode. Reward (dense, for training an expert by RL):
 `-error + 1` on the step that succeeds, `-error` otherwise.
 
-Noise level r (option `noise`, 0 < r <= 3) widens the paper's ranges about their centres:
-initial block z rotation U(-r pi/12, r pi/12) (the paper's [-pi/12, pi/12] at r = 1), target z
-rotation pi/2 + U(-r pi/6, r pi/6) (the paper's [pi/3, 2 pi/3] at r = 1), both about the
-block's resting orientation (the identity quaternion); the initial block position is the
-resting position plus N(0, (0.005 r)^2) per axis (gymnasium-robotics' jitter at r = 1). The
-hand then settles for 10 steps with the neutral action before the episode starts, as in
+Noise level r (option `noise`, r > 0) scales only the jitter of the block's initial position,
+the resting position plus N(0, (0.005 r)^2) per axis (gymnasium-robotics' jitter at r = 1), as
+in the authors' code (goal_prox/envs/hand/manipulate.py, where the noise ratio multiplies that
+jitter and the rotation ranges do not depend on it). The rotations are drawn from fixed ranges,
+the same at every r: initial block z rotation U(-pi/12, pi/12), target z rotation
+U(pi/3, 2 pi/3) (the paper's ranges; the authors' code draws the target from
+U(pi/4, 5 pi/12), an open difference: our expert and its demonstrations use the paper's range,
+docs/protocol-audit.md), both about the block's resting orientation (the identity
+quaternion). The hand then settles for 10 steps with the neutral action before the episode starts, as in
 gymnasium-robotics (which redraws when the block falls off the palm); settling turns the block
 by up to about 0.2 rad, so the first observed z rotation is near, not exactly at, the drawn one.
 Demonstrations use r = 1, training r = 1.5.
@@ -52,7 +55,6 @@ from lerobot_drail.tasks.registry import TaskSpec, register_task
 
 SUCCESS_ROTATION = 0.1  # rad
 SUCCESS_BONUS = 1.0
-MAX_NOISE = 3.0  # keeps the target range pi/2 +- r pi/6 within [0, pi]
 INITIAL_HALF_RANGE = np.pi / 12
 TARGET_CENTRE = np.pi / 2
 TARGET_HALF_RANGE = np.pi / 6
@@ -90,24 +92,29 @@ GOAL_QUAT = slice(64, 68)
 
 
 def check_noise(noise: float) -> float:
-    """`noise` as a float, or ValueError when it is outside (0, MAX_NOISE]."""
+    """`noise` as a float, or ValueError unless it is a finite number > 0."""
     noise = float(noise)
-    if not 0 < noise <= MAX_NOISE:
+    if not (np.isfinite(noise) and noise > 0):
         raise ValueError(
-            f"noise must be in (0, {MAX_NOISE:g}] (it widens the initial and target z-rotation "
-            f"ranges about their centres), got {noise:g}"
+            f"noise must be a finite number > 0 (it scales the jitter of the block's initial "
+            f"position), got {noise:g}"
         )
     return noise
 
 
 def initial_range(noise: float) -> tuple[float, float]:
-    """Low/high of the block's initial z rotation (rad) at noise level `noise`."""
-    return -noise * INITIAL_HALF_RANGE, noise * INITIAL_HALF_RANGE
+    """Low/high of the block's initial z rotation (rad); the same at every noise level."""
+    return -INITIAL_HALF_RANGE, INITIAL_HALF_RANGE
 
 
 def target_range(noise: float) -> tuple[float, float]:
-    """Low/high of the target z rotation (rad) at noise level `noise`."""
-    return TARGET_CENTRE - noise * TARGET_HALF_RANGE, TARGET_CENTRE + noise * TARGET_HALF_RANGE
+    """Low/high of the target z rotation (rad); the same at every noise level."""
+    return TARGET_CENTRE - TARGET_HALF_RANGE, TARGET_CENTRE + TARGET_HALF_RANGE
+
+
+def position_std(noise: float) -> float:
+    """Std (m, per axis) of the block's initial position jitter at noise level `noise`."""
+    return POSITION_STD * noise
 
 
 def z_quat(angle: float) -> np.ndarray:
@@ -129,7 +136,7 @@ def z_angle(quat: np.ndarray) -> np.ndarray:
 
 class _RotateSim(MujocoHandBlockEnv):
     """gymnasium-robotics' block env with the initial and target rotations drawn from the
-    noise-scaled ranges."""
+    task's ranges and the initial position jitter scaled by the noise level."""
 
     def __init__(self, noise: float, render_mode: str | None = None):
         self.noise = noise
@@ -149,7 +156,7 @@ class _RotateSim(MujocoHandBlockEnv):
         self.data.qvel[:] = self.initial_qvel
         rest = self._object_qpos
         self.initial_angle = angle = float(self.np_random.uniform(*initial_range(self.noise)))
-        pos = rest[:3] + self.np_random.normal(size=3, scale=POSITION_STD * self.noise)
+        pos = rest[:3] + self.np_random.normal(size=3, scale=position_std(self.noise))
         quat = _quat_mul(rest[3:], z_quat(angle))
         self._utils.set_joint_qpos(self.model, self.data, "object:joint", np.concatenate([pos, quat]))
         for _ in range(SETTLE_STEPS):
