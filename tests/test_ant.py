@@ -9,6 +9,7 @@ from lerobot_drail.tasks.ant import (
     CTRL_COST,
     GOAL_RADIUS,
     GOAL_SLICE,
+    RESET_VELOCITY_NOISE,
     SUCCESS_BONUS,
     SUCCESS_DISTANCE,
     AntReachEnv,
@@ -33,11 +34,12 @@ def test_registry():
         "ant",
     )
     assert TASK.success_metric and TASK.make_expert is not None and TASK.default_transitions == 10000
-    assert TASK.record_options == {"noise": 0.0} and TASK.train_options == {
+    assert TASK.record_options == {"noise": 0.0, "end_on_success": True} and TASK.train_options == {
         "noise": 0.03,
         "ctrl_cost": CTRL_COST,
         "flip_termination": False,
         "flip_penalty": 0.0,
+        "end_on_success": False,
     }
     assert len(set(TASK.obs_names)) == TASK.obs_dim and TASK.obs_names[-2:] == ("goal_rel_x", "goal_rel_y")
     env = TASK.make_env(**TASK.train_options)
@@ -78,36 +80,59 @@ def test_goal_on_upper_half_circle():
 
 
 def test_noise_levels():
+    # The authors' reset: qpos = init + U(-eps, eps) on every coordinate, the quaternion not
+    # renormalised; qvel ~ U(-0.005, 0.005) at every noise level.
     env = AntReachEnv(noise=0.0)
     init = env.model.numeric("init_qpos").data
-    for seed in range(3):
+    vel = []
+    for seed in range(20):
         env.reset(seed=seed)
-        assert np.array_equal(env.data.qpos, init) and np.all(env.data.qvel == 0)
+        assert np.array_equal(env.data.qpos, init)
+        vel.append(env.data.qvel.copy())
+    vel = np.abs(np.array(vel))
+    assert vel.max() <= RESET_VELOCITY_NOISE and vel.max() > 0.9 * RESET_VELOCITY_NOISE
     for eps in (0.01, 0.05):
         env = AntReachEnv(noise=eps)
-        dev = []
+        dev, norms = [], []
         for seed in range(40):
             env.reset(seed=seed)
             dev.append(env.data.qpos - init)
-            assert np.all(env.data.qvel == 0)
-            assert np.linalg.norm(env.data.qpos[3:7]) == pytest.approx(1.0)
+            norms.append(np.linalg.norm(env.data.qpos[3:7]))
+            assert np.abs(env.data.qvel).max() <= RESET_VELOCITY_NOISE
         dev = np.abs(np.array(dev))
-        joints = np.r_[0:3, 7:15]  # the quaternion is renormalised after the noise
-        assert dev[:, joints].max() <= eps and dev[:, joints].max() > 0.9 * eps
-        assert dev[:, 3:7].max() <= 1.1 * eps
+        assert dev.max() <= eps and dev.max() > 0.9 * eps  # every coordinate, quaternion included
+        assert np.abs(np.array(norms) - 1.0).max() > 1e-3  # not renormalised
     for bad in (-0.01, float("nan")):
         with pytest.raises(ValueError, match="noise must be a finite number >= 0"):
             AntReachEnv(noise=bad)
 
 
-def test_success_terminates_and_timeout_truncates():
+def test_success_is_sticky_and_the_episode_runs_its_horizon():
+    # The authors' AntGoal: success (within 0.5 m at any step) never ends the episode.
     env = AntReachEnv()
     env.reset(seed=1)
     _place(env, env.goal + [0.1, 0.0])
     obs, reward, terminated, truncated, info = env.step(np.zeros(8))
-    assert terminated and not truncated and info["is_success"]
+    assert not terminated and not truncated and info["is_success"]
     assert np.linalg.norm(obs[GOAL_SLICE]) < SUCCESS_DISTANCE
     assert reward > SUCCESS_BONUS - 2.0  # the bonus, plus a small progress term
+    _place(env, env.goal + [SUCCESS_DISTANCE + 1.0, 0.0])  # leave the goal: still a success
+    for t in range(1, 50):
+        _, reward, terminated, truncated, info = env.step(np.zeros(8))
+        assert info["is_success"] and not terminated and truncated == (t == 49)
+        assert reward < SUCCESS_BONUS - 2.0  # the bonus is paid once
+    assert env.get_state()["sim"]["found_goal"] is True
+    env.reset(seed=1)
+    assert not env.found_goal
+
+
+def test_end_on_success_option_terminates():
+    env = AntReachEnv(end_on_success=True)
+    env.reset(seed=1)
+    _place(env, env.goal + [0.1, 0.0])
+    _, reward, terminated, truncated, info = env.step(np.zeros(8))
+    assert terminated and not truncated and info["is_success"]
+    assert reward > SUCCESS_BONUS - 2.0
     env.reset(seed=1)
     _place(env, env.goal + [SUCCESS_DISTANCE + 0.3, 0.0])
     _, _, terminated, _, info = env.step(np.zeros(8))
@@ -116,6 +141,17 @@ def test_success_terminates_and_timeout_truncates():
     for t in range(50):  # standing still never reaches a goal 5 m away
         _, _, terminated, truncated, info = env.step(np.zeros(8))
         assert not terminated and not info["is_success"] and truncated == (t == 49)
+
+
+def test_success_then_flip_does_not_end_the_episode():
+    env = AntReachEnv(flip_termination=True)
+    env.reset(seed=1)
+    _place(env, env.goal + [0.1, 0.0])
+    assert env.step(np.zeros(8))[4]["is_success"]
+    env.data.qpos[3:7] = [0.0, 1.0, 0.0, 0.0]  # upside down after the goal was reached
+    mujoco.mj_forward(env.model, env.data)
+    _, _, terminated, _, info = env.step(np.zeros(8))
+    assert not terminated and info["is_success"]
 
 
 @pytest.mark.parametrize("ctrl_cost", [CTRL_COST, 0.005])

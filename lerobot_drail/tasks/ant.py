@@ -3,13 +3,17 @@
 Episode: the ant starts in the xml's `init_qpos` standing pose at the origin; the goal is
 `5 (cos a, sin a)` with a ~ U(0, pi), on the upper half circle around the start. One step is
 10 MuJoCo substeps of 10 ms (RK4), so 0.1 s; horizon 50 steps. Success when the torso's xy is
-within 0.5 m of the goal, which ends the episode. There is no health termination: the original
-task never ends early except on success, gymnasium's torso height range (0.2, 1.0) does not
+within 0.5 m of the goal at any step: as in the authors' code (goal_prox/envs/ant.py) the
+success flag is sticky and the episode runs its 50 steps (option `end_on_success`, off by
+default, ends it on the first success instead: the expert was trained and its demonstrations
+are recorded that way). There is no health termination: the original task never ends early,
+gymnasium's torso height range (0.2, 1.0) does not
 detect a flipped ant (its torso rests at z ~ 0.27) but ends random-action jumps (z up to ~2),
 and early termination would bias the learned rewards of the imitation methods.
 
 Noise eps (option `noise`, 0, 0.01, 0.03 or 0.05): qpos = init_qpos + U(-eps, eps) on every
-coordinate (the torso quaternion is renormalised); joint velocities start at zero. The paper
+coordinate (the torso quaternion is not renormalised, as in the authors' code); velocities
+U(-0.005, 0.005) per coordinate at every noise level (the authors' reset). The paper
 records demonstrations without noise and trains and evaluates at 0.03 (main results).
 
 Observation (107, float32), in this order:
@@ -30,7 +34,7 @@ Reward (dense, for training an RL expert): with d the torso-to-goal distance bef
 the step and dt = 0.1 s,
 ``r = (d_before - d_after) / dt - c |a|^2 + 10 [success]``:
 speed toward the goal in m/s, a control cost (option `ctrl_cost`, c = 0.05 by default) and a
-bonus on reaching the goal. Option `flip_termination` (off by default) also ends an episode
+bonus on the step that first reaches the goal. Option `flip_termination` (off by default) also ends an episode
 once the torso is upside down (the z component of its up axis below 0), and option
 `flip_penalty` (0 by default; needs `flip_termination`) subtracts a fixed amount on that step,
 for training an expert that walks rather than tumbles; neither is part of the paper's protocol.
@@ -59,6 +63,7 @@ SUCCESS_DISTANCE = 0.5
 NOISE_LEVELS = (0.0, 0.01, 0.03, 0.05)
 CTRL_COST = 0.05
 SUCCESS_BONUS = 10.0
+RESET_VELOCITY_NOISE = 0.005  # the authors' reset: qvel ~ U(-0.005, 0.005)
 ANT_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", "ant.xml")
 # A top-down-ish view of the half circle (the goal is drawn as a sphere of the success radius).
 CAMERA = {
@@ -117,9 +122,12 @@ class AntReachEnv(TaskEnv):
         ctrl_cost: float = CTRL_COST,
         flip_termination: bool = False,
         flip_penalty: float = 0.0,
+        end_on_success: bool = False,
         render_mode: str | None = None,
     ):
         self.noise = check_noise(noise)
+        self.end_on_success = bool(end_on_success)
+        self.found_goal = False  # sticky: the goal was reached at some step of this episode
         self.flip_termination = bool(flip_termination)
         self.flip_penalty = float(flip_penalty)
         if not (np.isfinite(self.flip_penalty) and self.flip_penalty >= 0):
@@ -172,11 +180,13 @@ class AntReachEnv(TaskEnv):
 
     def _reset_sim(self, options: dict[str, Any] | None) -> np.ndarray:
         mujoco.mj_resetData(self.model, self.data)
+        # The authors' order of draws: velocities, then positions, then the goal.
+        qvel = self.np_random.uniform(-RESET_VELOCITY_NOISE, RESET_VELOCITY_NOISE, self.model.nv)
         qpos = self.init_qpos + self.np_random.uniform(-self.noise, self.noise, self.model.nq)
-        qpos[3:7] /= np.linalg.norm(qpos[3:7])
         angle = self.np_random.uniform(0.0, np.pi)
         self.goal = GOAL_RADIUS * np.array([np.cos(angle), np.sin(angle)])
-        self.ant.set_state(qpos, np.zeros(self.model.nv))
+        self.found_goal = False
+        self.ant.set_state(qpos, qvel)
         mujoco.mj_rnePostConstraint(self.model, self.data)  # contact forces of the start pose
         return self._observe()
 
@@ -184,16 +194,17 @@ class AntReachEnv(TaskEnv):
         before = self.distance()
         self.ant.do_simulation(action, FRAME_SKIP)
         after = self.distance()
-        success = after < SUCCESS_DISTANCE
-        flipped = not success and self.flip_termination and self.torso_up_z() < 0.0
+        first_success = not self.found_goal and after < SUCCESS_DISTANCE
+        self.found_goal = self.found_goal or first_success
+        flipped = not self.found_goal and self.flip_termination and self.torso_up_z() < 0.0
         reward = (
             (before - after) / self.dt
             - self.ctrl_cost * float(action @ action)
-            + SUCCESS_BONUS * success
+            + SUCCESS_BONUS * first_success
             - self.flip_penalty * flipped
         )
-        terminated = success or flipped
-        return self._observe(), reward, success, terminated
+        terminated = (self.end_on_success and self.found_goal) or flipped
+        return self._observe(), reward, self.found_goal, terminated
 
     def render(self):
         # The goal is not part of the model: draw it as a marker (cleared after every frame).
@@ -209,12 +220,17 @@ class AntReachEnv(TaskEnv):
         self.ant.close()
 
     def _sim_state(self) -> dict[str, Any]:
-        return {"mujoco": get_mujoco_state(self.model, self.data), "goal": self.goal.copy()}
+        return {
+            "mujoco": get_mujoco_state(self.model, self.data),
+            "goal": self.goal.copy(),
+            "found_goal": self.found_goal,
+        }
 
     def _set_sim_state(self, state: dict[str, Any]) -> None:
         set_mujoco_state(self.model, self.data, state["mujoco"])
         mujoco.mj_rnePostConstraint(self.model, self.data)
         self.goal = np.asarray(state["goal"], dtype=np.float64)
+        self.found_goal = bool(state.get("found_goal", False))
 
 
 def _element_for_goal(obs: np.ndarray):
@@ -244,9 +260,17 @@ ANT_REACH = register_task(
             "direction into the 135-180 degree sector where the policy is best",
         ),
         success_metric=True,
-        # The paper records demonstrations without noise and trains at 0.03.
-        record_options={"noise": 0.0},
-        train_options={"noise": 0.03, "ctrl_cost": CTRL_COST, "flip_termination": False, "flip_penalty": 0.0},
+        # The paper records demonstrations without noise and trains at 0.03. The recorded
+        # demonstrations end on their first success (the authors' run the full 50 steps and
+        # their learners cut them there; an open difference for BC, docs/protocol-audit.md).
+        record_options={"noise": 0.0, "end_on_success": True},
+        train_options={
+            "noise": 0.03,
+            "ctrl_cost": CTRL_COST,
+            "flip_termination": False,
+            "flip_penalty": 0.0,
+            "end_on_success": False,
+        },
         default_transitions=10000,
         dataset_card="ant_reach.md",
     )
