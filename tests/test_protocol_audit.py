@@ -34,6 +34,18 @@ AUDITED = [
     ("fetch_pick/gail", "ppo.n_epochs", 10),
     ("fetch_pick/gail_gp", "ppo.n_epochs", 10),
     ("fetch_pick/wail", "ppo.n_epochs", 10),
+    # Discriminator passes over the expert set (n-drail-epochs / n-gail-epochs / n-wail-epochs).
+    ("fetch_pick/drail", "reward_model.disc_epochs", 5),
+    ("fetch_pick/diffail", "reward_model.disc_epochs", 10),
+    ("fetch_pick/gail", "reward_model.disc_epochs", 10),
+    ("fetch_pick/gail_gp", "reward_model.disc_epochs", 10),
+    ("fetch_pick/wail", "reward_model.disc_epochs", 1),
+    ("hand_rotate/drail", "reward_model.disc_epochs", 1),
+    ("hand_rotate/diffail", "reward_model.disc_epochs", 5),
+    ("hand_rotate/gail", "reward_model.disc_epochs", 5),
+    ("hand_rotate/gail_gp", "reward_model.disc_epochs", 5),
+    ("hand_rotate/wail", "reward_model.disc_epochs", 5),
+    ("fetch_push/drail", "reward_model.disc_epochs", 1),
     # HandRotate (configs/hand/1.50): WAIL 10 PPO epochs.
     ("hand_rotate/wail", "ppo.n_epochs", 10),
     ("hand_rotate/drail", "ppo.n_epochs", 5),
@@ -59,3 +71,79 @@ def test_config_matches_the_original_run(config, field, value):
     cfg = parse_train_config(f"configs/{config}.yaml", {})
     got = operator.attrgetter(field)(cfg)
     assert got == (pytest.approx(value) if isinstance(value, float) else value)
+
+
+class _StubRewardModel:
+    """Records which expert / agent samples each discriminator step sees."""
+
+    def __init__(self, batch_size: int, disc_epochs: int):
+        import types
+
+        import torch
+
+        self.config = types.SimpleNamespace(batch_size=batch_size, disc_epochs=disc_epochs)
+        self.weight = torch.nn.Parameter(torch.zeros(1))
+        self.calls: list[tuple[list[int], list[int]]] = []
+
+    def discriminator_loss_normalized(self, expert_obs, expert_actions, agent_obs, agent_actions):
+        self.calls.append((expert_obs[:, 0].long().tolist(), agent_obs[:, 0].long().tolist()))
+        return (self.weight * 0).sum(), {"loss": 1.0}
+
+
+class _StubRollout:
+    def __init__(self, n: int):
+        import torch
+
+        self._obs = torch.arange(n, dtype=torch.float32).view(n, 1)
+
+    def flat(self, name: str):
+        return self._obs if name == "obs" else self._obs.clone()
+
+
+@pytest.mark.parametrize(("epochs", "steps"), [(1, 2), (3, 6), (10, 8)])
+def test_disc_epochs_repeat_the_expert_set_as_the_original_loop(epochs, steps):
+    # 10 expert samples (2 full batches of 4), 32 agent samples (8 batches): the original takes
+    # min(8, epochs x 2) steps, each agent sample at most once, the expert set reshuffled per pass.
+    import torch
+
+    from lerobot_drail.rl.adversarial import update_discriminator
+
+    torch.manual_seed(0)
+    model = _StubRewardModel(batch_size=4, disc_epochs=epochs)
+    expert = torch.arange(100, 110, dtype=torch.float32).view(10, 1)
+    update_discriminator(
+        model, torch.optim.SGD([model.weight], lr=0.1), expert, expert.clone(), _StubRollout(32)
+    )
+    assert len(model.calls) == steps
+    agent = [i for _, a in model.calls for i in a]
+    assert len(agent) == len(set(agent)) == 4 * steps
+    for p in range(0, steps, 2):  # each pass over the expert set: 8 distinct samples
+        seen = model.calls[p][0] + model.calls[p + 1][0]
+        assert len(set(seen)) == 8 and set(seen) <= set(range(100, 110))
+
+
+def test_one_disc_epoch_draws_as_before():
+    # disc_epochs 1 keeps the earlier single-pass draws exactly (same RNG calls).
+    import torch
+
+    from lerobot_drail.rl.adversarial import update_discriminator
+
+    torch.manual_seed(5)
+    model = _StubRewardModel(batch_size=4, disc_epochs=1)
+    expert = torch.arange(100, 140, dtype=torch.float32).view(40, 1)
+    update_discriminator(
+        model, torch.optim.SGD([model.weight], lr=0.1), expert, expert.clone(), _StubRollout(24)
+    )
+    torch.manual_seed(5)
+    n = min(24 // 4, 40 // 4)
+    agent_order = torch.randperm(24)[: n * 4].view(n, 4)
+    expert_order = torch.randperm(40)[: n * 4].view(n, 4) + 100
+    assert model.calls == [(e.tolist(), a.tolist()) for e, a in zip(expert_order, agent_order, strict=True)]
+
+
+def test_disc_epochs_is_validated():
+    from lerobot_drail.rewards.drail.configuration_drail import DrailConfig
+
+    assert DrailConfig().disc_epochs == 1
+    with pytest.raises(ValueError, match="disc_epochs"):
+        DrailConfig(disc_epochs=0)

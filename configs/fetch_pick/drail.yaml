@@ -18,6 +18,7 @@ reward_model:
   label_dim: 10
   learning_rate: 0.0001     # eta_phi, constant
   batch_size: 128
+  disc_epochs: 5            # the original run config: n-drail-epochs 5 (matters only with fewer expert transitions than a rollout)
   normalize_reward: false   # FetchPick uses the raw reward
   reward_offset: 0.0
 ppo:

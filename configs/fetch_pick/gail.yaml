@@ -17,6 +17,7 @@ reward_model:
   hidden_dims: [64, 64, 64]
   learning_rate: 0.00001    # eta_phi, constant
   batch_size: 128
+  disc_epochs: 10            # the original run config: n-gail-epochs 10 (matters only with fewer expert transitions than a rollout)
   normalize_reward: false   # FetchPick uses the raw reward
   reward_offset: 0.0
   # gradient_penalty defaults to 0 for type gail (1.0 for gail_gp, see gail_gp.yaml)

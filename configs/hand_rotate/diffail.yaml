@@ -15,6 +15,7 @@ reward_model:
   hidden_dims: [128]
   learning_rate: 0.0001      # eta_phi, constant
   batch_size: 128
+  disc_epochs: 5            # the original run config: n-drail-epochs 5 (matters only with fewer expert transitions than a rollout)
   normalize_reward: false    # the task's DRAIL choice (the paper leaves the baselines open)
   reward_offset: 0.0    # none
 ppo:

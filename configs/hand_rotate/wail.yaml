@@ -17,6 +17,7 @@ reward_model:
   learning_rate: 0.0001      # eta_phi, constant
   epsilon: 0.0    # L2 transport regulariser (architecture table and method-facts agree)
   batch_size: 128
+  disc_epochs: 5            # the original run config: n-wail-epochs 5 (matters only with fewer expert transitions than a rollout)
   normalize_reward: false    # the task's DRAIL choice (the paper leaves the baselines open)
   reward_offset: 0.0    # none
 ppo:

@@ -45,6 +45,11 @@ class AdversarialRewardConfig(RewardModelConfig):
     learning_rate: float = 1e-3
     optimizer: str = "adam"  # "adam" or "rmsprop"
     batch_size: int = 128  # expert and agent samples per discriminator step (each)
+    # Passes over the expert set per iteration, as the original code's --n-drail-epochs /
+    # --n-gail-epochs / --n-wail-epochs: the steps are min(rollout / batch, disc_epochs x
+    # floor(N_expert / batch)), so more than 1 only matters when the expert set is smaller than
+    # one rollout (each agent sample is still used at most once per iteration).
+    disc_epochs: int = 1
     state_only: bool = False  # the discriminator ignores the action
     reward_offset: float = 0.0  # added to every reward (the paper's Walker runs use +20)
     normalize_reward: bool = False  # divide by the running std of the discounted reward return
@@ -68,6 +73,8 @@ class AdversarialRewardConfig(RewardModelConfig):
             raise ValueError(f"reward_model.batch_size must be a positive even number, got {self.batch_size}")
         if self.learning_rate <= 0:
             raise ValueError(f"reward_model.learning_rate must be positive, got {self.learning_rate}")
+        if self.disc_epochs < 1:
+            raise ValueError(f"reward_model.disc_epochs must be >= 1, got {self.disc_epochs}")
         if self.reward_type not in ("airl", "gail"):
             raise ValueError(f"reward_model.reward_type must be 'airl' or 'gail', got {self.reward_type!r}")
 

@@ -66,12 +66,19 @@ def update_discriminator(
     expert_actions: torch.Tensor,
     rollout: Rollout,
 ) -> dict[str, float]:
-    """One pass over the rollout's agent data (at most as many steps as the expert set allows)."""
+    """At most one pass over the rollout's agent data, paired with `disc_epochs` shuffled passes
+    over the expert set (full minibatches only): min(rollout / batch, disc_epochs x
+    floor(N_expert / batch)) steps, as the original code's discriminator loop."""
     batch = reward_model.config.batch_size
+    epochs = getattr(reward_model.config, "disc_epochs", 1)
     agent_obs, agent_actions = rollout.flat("obs"), rollout.flat("env_actions")
-    n_updates = min(agent_obs.shape[0] // batch, expert_obs_n.shape[0] // batch)
+    expert_batches = expert_obs_n.shape[0] // batch
+    n_updates = min(agent_obs.shape[0] // batch, epochs * expert_batches)
     agent_order = torch.randperm(agent_obs.shape[0])[: n_updates * batch].view(n_updates, batch)
-    expert_order = torch.randperm(expert_obs_n.shape[0])[: n_updates * batch].view(n_updates, batch)
+    passes = max(1, -(-n_updates // max(expert_batches, 1)))  # 1 pass: the same draws as before
+    expert_order = torch.cat(
+        [torch.randperm(expert_obs_n.shape[0])[: expert_batches * batch] for _ in range(passes)]
+    )[: n_updates * batch].view(n_updates, batch)
     totals: dict[str, float] = {}
     for agent_idx, expert_idx in zip(agent_order, expert_order, strict=True):
         loss, stats = reward_model.discriminator_loss_normalized(
