@@ -17,12 +17,13 @@ reward_model:
   hidden_dims: [128, 128]
   learning_rate: 0.0001     # eta_phi, constant
   batch_size: 128
+  disc_epochs: 10            # the original run config: n-drail-epochs 10 (matters only with fewer expert transitions than a rollout)
   normalize_reward: false   # FetchPick uses the raw reward
   reward_offset: 0.0
 ppo:
   n_envs: 32
   n_steps: 128
-  n_epochs: 5
+  n_epochs: 10              # the original run config (configs/pick/1.50): num-epochs 10
   n_minibatches: 32
   gamma: 0.99
   gae_lambda: 0.95

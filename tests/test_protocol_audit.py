@@ -1,0 +1,149 @@
+"""The run configs carry the values of the authors' run configs (docs/protocol-audit.md).
+
+Each row is (config file, dotted field, value as the original ran it); the audit table cites the
+original file each value was read from.
+"""
+
+from __future__ import annotations
+
+import operator
+
+import pytest
+from factories import parse_train_config
+
+AUDITED = [
+    # AntReach (NVlabs/DRAIL configs/ant/0.03/*.yaml): DRAIL disc-lr 2e-4, entropy 0.003 and
+    # traj-frac 0.5 for every method (BC / DP: 0.5 x the 0.8 training split).
+    ("ant_reach/drail", "reward_model.learning_rate", 2e-4),
+    ("ant_reach/drail", "ppo.entropy_coef", 3e-3),
+    ("ant_reach/drail", "dataset.fraction", 0.5),
+    ("ant_reach/diffail", "dataset.fraction", 0.5),
+    ("ant_reach/gail", "dataset.fraction", 0.5),
+    ("ant_reach/gail_gp", "dataset.fraction", 0.5),
+    ("ant_reach/wail", "dataset.fraction", 0.5),
+    ("ant_reach/bc", "dataset.fraction", 0.4),
+    ("ant_reach/diffusion_mlp", "dataset.fraction", 0.4),
+    # FetchPush (configs/push/1.50/20311): GAIL / GAIL-GP policy lr 1e-4; BC on 80 %; DP 15000 epochs.
+    ("fetch_push/gail", "policy.optimizer_lr", 1e-4),
+    ("fetch_push/gail_gp", "policy.optimizer_lr", 1e-4),
+    ("fetch_push/bc", "dataset.fraction", 0.8),
+    ("fetch_push/diffusion_mlp", "epochs", 15000),
+    # FetchPick (configs/pick/1.50): 10 PPO epochs for DiffAIL, GAIL, GAIL-GP, WAIL; 5 for DRAIL.
+    ("fetch_pick/drail", "ppo.n_epochs", 5),
+    ("fetch_pick/diffail", "ppo.n_epochs", 10),
+    ("fetch_pick/gail", "ppo.n_epochs", 10),
+    ("fetch_pick/gail_gp", "ppo.n_epochs", 10),
+    ("fetch_pick/wail", "ppo.n_epochs", 10),
+    # Discriminator passes over the expert set (n-drail-epochs / n-gail-epochs / n-wail-epochs).
+    ("fetch_pick/drail", "reward_model.disc_epochs", 5),
+    ("fetch_pick/diffail", "reward_model.disc_epochs", 10),
+    ("fetch_pick/gail", "reward_model.disc_epochs", 10),
+    ("fetch_pick/gail_gp", "reward_model.disc_epochs", 10),
+    ("fetch_pick/wail", "reward_model.disc_epochs", 1),
+    ("hand_rotate/drail", "reward_model.disc_epochs", 1),
+    ("hand_rotate/diffail", "reward_model.disc_epochs", 5),
+    ("hand_rotate/gail", "reward_model.disc_epochs", 5),
+    ("hand_rotate/gail_gp", "reward_model.disc_epochs", 5),
+    ("hand_rotate/wail", "reward_model.disc_epochs", 5),
+    ("fetch_push/drail", "reward_model.disc_epochs", 1),
+    # HandRotate (configs/hand/1.50): WAIL 10 PPO epochs.
+    ("hand_rotate/wail", "ppo.n_epochs", 10),
+    ("hand_rotate/drail", "ppo.n_epochs", 5),
+    # Walker (configs/walker/5traj): DRAIL disc-lr 1e-4; WAIL disc-lr 5e-7, state only; DP 10000 epochs.
+    ("walker/drail", "reward_model.learning_rate", 1e-4),
+    ("walker/wail", "reward_model.learning_rate", 5e-7),
+    ("walker/wail", "reward_model.state_only", True),
+    ("walker/gail", "reward_model.state_only", True),
+    ("walker/diffusion_mlp", "epochs", 10000),
+    # Sine (configs/sine): policy lr 1e-6, 10 PPO epochs, entropy 1e-3; GAIL depth-4 default.
+    ("sine/drail", "policy.optimizer_lr", 1e-6),
+    ("sine/drail", "ppo.n_epochs", 10),
+    ("sine/drail", "ppo.entropy_coef", 1e-3),
+    ("sine/gail", "policy.optimizer_lr", 1e-6),
+    ("sine/gail", "ppo.n_epochs", 10),
+    ("sine/gail", "ppo.entropy_coef", 1e-3),
+    ("sine/gail", "reward_model.hidden_dims", [64, 64, 64, 64]),
+]
+
+
+@pytest.mark.parametrize(("config", "field", "value"), AUDITED, ids=[f"{c}:{f}" for c, f, _ in AUDITED])
+def test_config_matches_the_original_run(config, field, value):
+    cfg = parse_train_config(f"configs/{config}.yaml", {})
+    got = operator.attrgetter(field)(cfg)
+    assert got == (pytest.approx(value) if isinstance(value, float) else value)
+
+
+class _StubRewardModel:
+    """Records which expert / agent samples each discriminator step sees."""
+
+    def __init__(self, batch_size: int, disc_epochs: int):
+        import types
+
+        import torch
+
+        self.config = types.SimpleNamespace(batch_size=batch_size, disc_epochs=disc_epochs)
+        self.weight = torch.nn.Parameter(torch.zeros(1))
+        self.calls: list[tuple[list[int], list[int]]] = []
+
+    def discriminator_loss_normalized(self, expert_obs, expert_actions, agent_obs, agent_actions):
+        self.calls.append((expert_obs[:, 0].long().tolist(), agent_obs[:, 0].long().tolist()))
+        return (self.weight * 0).sum(), {"loss": 1.0}
+
+
+class _StubRollout:
+    def __init__(self, n: int):
+        import torch
+
+        self._obs = torch.arange(n, dtype=torch.float32).view(n, 1)
+
+    def flat(self, name: str):
+        return self._obs if name == "obs" else self._obs.clone()
+
+
+@pytest.mark.parametrize(("epochs", "steps"), [(1, 2), (3, 6), (10, 8)])
+def test_disc_epochs_repeat_the_expert_set_as_the_original_loop(epochs, steps):
+    # 10 expert samples (2 full batches of 4), 32 agent samples (8 batches): the original takes
+    # min(8, epochs x 2) steps, each agent sample at most once, the expert set reshuffled per pass.
+    import torch
+
+    from lerobot_drail.rl.adversarial import update_discriminator
+
+    torch.manual_seed(0)
+    model = _StubRewardModel(batch_size=4, disc_epochs=epochs)
+    expert = torch.arange(100, 110, dtype=torch.float32).view(10, 1)
+    update_discriminator(
+        model, torch.optim.SGD([model.weight], lr=0.1), expert, expert.clone(), _StubRollout(32)
+    )
+    assert len(model.calls) == steps
+    agent = [i for _, a in model.calls for i in a]
+    assert len(agent) == len(set(agent)) == 4 * steps
+    for p in range(0, steps, 2):  # each pass over the expert set: 8 distinct samples
+        seen = model.calls[p][0] + model.calls[p + 1][0]
+        assert len(set(seen)) == 8 and set(seen) <= set(range(100, 110))
+
+
+def test_one_disc_epoch_draws_as_before():
+    # disc_epochs 1 keeps the earlier single-pass draws exactly (same RNG calls).
+    import torch
+
+    from lerobot_drail.rl.adversarial import update_discriminator
+
+    torch.manual_seed(5)
+    model = _StubRewardModel(batch_size=4, disc_epochs=1)
+    expert = torch.arange(100, 140, dtype=torch.float32).view(40, 1)
+    update_discriminator(
+        model, torch.optim.SGD([model.weight], lr=0.1), expert, expert.clone(), _StubRollout(24)
+    )
+    torch.manual_seed(5)
+    n = min(24 // 4, 40 // 4)
+    agent_order = torch.randperm(24)[: n * 4].view(n, 4)
+    expert_order = torch.randperm(40)[: n * 4].view(n, 4) + 100
+    assert model.calls == [(e.tolist(), a.tolist()) for e, a in zip(expert_order, agent_order, strict=True)]
+
+
+def test_disc_epochs_is_validated():
+    from lerobot_drail.rewards.drail.configuration_drail import DrailConfig
+
+    assert DrailConfig().disc_epochs == 1
+    with pytest.raises(ValueError, match="disc_epochs"):
+        DrailConfig(disc_epochs=0)
