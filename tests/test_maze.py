@@ -247,3 +247,43 @@ def test_breakdown_rebuilds_each_episode_from_its_seed():
     assert by_path["1-3"]["pc_success"] < 10
     assert all(g["pc_success"] in (0.0, None) for k, g in by_path.items() if k in ("4-6", "7-9", "10+"))
     assert "| neither demonstrated |" in maze_breakdown.markdown(result, "eval_info.json")
+
+
+def _greedy_actions(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Towards the goal with noise: many successes, wall contacts and timeouts."""
+    return np.clip(
+        2.0 * (obs[:, 4:6] - obs[:, :2]) - 0.5 * obs[:, 2:4] + rng.normal(0, 0.7, (len(obs), 2)), -1, 1
+    )
+
+
+def test_lean_batched_env_matches_the_gymnasium_envs_bit_for_bit():
+    from lerobot_drail.tasks.base import BatchedEnv
+    from lerobot_drail.tasks.maze import MazeBatchedEnv
+
+    lean = MAZE.make_batched_env(8)
+    assert isinstance(lean, MazeBatchedEnv)
+    generic = BatchedEnv([MAZE.make_env(**MAZE.train_options) for _ in range(8)])
+    assert np.array_equal(lean.reset(seed=11), generic.reset(seed=11))
+    rng = np.random.default_rng(0)
+    obs = lean._obs.copy()
+    ends = successes = 0
+    for step in range(1500):
+        actions = _greedy_actions(obs, rng).astype(np.float32)
+        a, b = lean.step(actions), generic.step(actions)
+        for field in ("obs", "reward", "terminated", "truncated", "success", "final_obs"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (step, field)
+        ends += int((a.terminated | a.truncated).sum())
+        successes += int(a.terminated.sum())
+        obs = a.obs
+        if step == 700:  # the lean runner's state continues exactly in a generic runner, and back
+            restored = BatchedEnv([MAZE.make_env(**MAZE.train_options) for _ in range(8)])
+            assert np.array_equal(restored.set_state(lean.get_state()), obs)
+            generic = restored
+    assert successes > 20 and ends > successes  # episode ends of both kinds were compared
+    assert json_round_trip(lean.get_state()) == json_round_trip(generic.get_state())
+
+
+def json_round_trip(value):
+    import json
+
+    return json.loads(json.dumps(value))

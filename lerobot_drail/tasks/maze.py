@@ -20,11 +20,12 @@ from collections import deque
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE
 from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
-from lerobot_drail.tasks.base import TaskEnv, get_mujoco_state, set_mujoco_state
+from lerobot_drail.tasks.base import BatchedEnv, BatchStep, TaskEnv, get_mujoco_state, set_mujoco_state
 from lerobot_drail.tasks.registry import TaskSpec, register_task
 
 DESCRIPTION = "Maze (PointMaze medium): move the ball to the goal"
@@ -256,6 +257,53 @@ class MazeExpert:
         return len(self.waypoints) == 1 and bool(np.linalg.norm(self.waypoints[0] - pos) < WAYPOINT_RADIUS)
 
 
+class MazeBatchedEnv(BatchedEnv):
+    """`BatchedEnv` over `MazeEnv`s that steps their MuJoCo data directly.
+
+    Per env and step, gymnasium-robotics clips the velocity through `set_state` (a full
+    `mj_forward`, which `mj_step` recomputes from the same state), steps, then runs
+    `mj_rnePostConstraint`, whose outputs nothing reads. This runner clips the velocity in
+    place, sets the control and calls `mj_step` alone, then computes observations, success and
+    episode ends for the whole batch in numpy; resets, states and rendering stay the envs' own.
+    Results are bit for bit those of `BatchedEnv` (tested over whole episodes).
+    """
+
+    def __init__(self, envs: list[TaskEnv]):
+        super().__init__(envs)
+        self.maze_envs: list[MazeEnv] = [env.unwrapped for env in envs]
+        if not all(isinstance(env, MazeEnv) for env in self.maze_envs):
+            raise TypeError("MazeBatchedEnv runs MazeEnvs only")
+        self._models = [env.maze_env.point_env.model for env in self.maze_envs]
+        self._datas = [env.maze_env.point_env.data for env in self.maze_envs]
+        self._state = np.zeros((self.num_envs, 6))  # float64 qpos, qvel, goal per env
+
+    def step(self, actions: np.ndarray) -> BatchStep:
+        space = self.single_action_space
+        actions = np.clip(np.asarray(actions, dtype=np.float64), space.low, space.high)
+        state = self._state
+        for i, (model, data) in enumerate(zip(self._models, self._datas, strict=True)):
+            np.clip(data.qvel, -5.0, 5.0, out=data.qvel)
+            data.ctrl[:] = actions[i]
+            mujoco.mj_step(model, data)
+            state[i, :2] = data.qpos
+            state[i, 2:4] = data.qvel
+            state[i, 4:] = self.maze_envs[i].maze_env.goal
+        success = np.linalg.norm(state[:, :2] - state[:, 4:], axis=1) <= SUCCESS_DISTANCE
+        obs = state.astype(self._obs.dtype)
+        final_obs = obs.copy()
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        for i, env in enumerate(self.maze_envs):
+            env._last_obs = state[i].copy()
+            env.elapsed_steps += 1
+            terminated[i] = success[i] and env.terminate_on_success
+            truncated[i] = not terminated[i] and env.elapsed_steps >= env.horizon
+            if terminated[i] or truncated[i]:
+                obs[i], _ = env.reset()
+        self._obs[:] = obs
+        return BatchStep(obs.copy(), success.astype(np.float32), terminated, truncated, success, final_obs)
+
+
 MAZE = register_task(
     TaskSpec(
         name="maze",
@@ -276,5 +324,6 @@ MAZE = register_task(
         demo_length_bounds=DEMO_LENGTH_BOUNDS,
         trim_demos_at_success=False,
         dataset_card="maze.md",
+        batched_env=MazeBatchedEnv,
     )
 )

@@ -65,6 +65,9 @@ class TaskSpec:
     # Pixel tasks: observations are uint8 arrays of this (channels, height, width) shape and
     # `obs_names` names the channels (e.g. the stacked frames); None for vector observations.
     image_shape: tuple[int, int, int] | None = None
+    # A faster drop-in for `BatchedEnv` over this task's envs (same results, bit for bit), used by
+    # the trainer; None: the generic `BatchedEnv`.
+    batched_env: Callable[[list[TaskEnv]], BatchedEnv] | None = None
 
     @property
     def is_image(self) -> bool:
@@ -94,7 +97,8 @@ class TaskSpec:
 
     def make_batched_env(self, num_envs: int, **options: Any) -> BatchedEnv:
         opts = {**self.train_options, **options}
-        return BatchedEnv([self.make_env(**opts) for _ in range(num_envs)])
+        envs = [self.make_env(**opts) for _ in range(num_envs)]
+        return (self.batched_env or BatchedEnv)(envs)
 
 
 _TASKS: dict[str, TaskSpec] = {}
