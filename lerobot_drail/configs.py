@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lerobot.configs import RewardModelConfig
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.rewards import RewardModelConfig
 
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.rewards.drail.configuration_drail import DrailConfig

@@ -161,10 +161,16 @@ def _hf_offline() -> bool:
 
 
 def _connection_errors() -> tuple[type[BaseException], ...]:
-    import httpx
+    import importlib
+
     from huggingface_hub.errors import OfflineModeIsEnabled
 
-    return (OfflineModeIsEnabled, httpx.TransportError, ConnectionError, TimeoutError)
+    errors: list[type[BaseException]] = [OfflineModeIsEnabled, ConnectionError, TimeoutError]
+    # huggingface_hub 1.x talks through httpx, 2.x (with LeRobot 0.7) through httpx2.
+    for module in ("httpx2", "httpx"):
+        with contextlib.suppress(ImportError):
+            errors.append(importlib.import_module(module).TransportError)
+    return tuple(errors)
 
 
 def _one_line(exc: BaseException) -> str:

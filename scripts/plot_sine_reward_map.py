@@ -3,7 +3,7 @@
 Records the Sine expert dataset (2000 pairs on the ten intervals) if it is missing, trains DRAIL
 and GAIL from `configs/sine/{drail,gail}.yaml` with `lerobot-drail-train` (a CPU-sized budget;
 an existing finished run folder is reused, an unfinished one resumed), then evaluates each
-discriminator on an (s, a) grid through the reward models' public API (`compute_reward`, raw
+discriminator on an (s, a) grid through the reward models' public API (`predict_reward`, raw
 states) and plots D = sigmoid(reward - offset). DRAIL's D is stochastic (one diffusion timestep
 and noise draw per evaluation), so its map is the mean over `--draws` evaluations.
 
@@ -82,7 +82,7 @@ def ensure_run(method: str, run: Path, dataset: Path, steps: int, seed: int) -> 
 
 
 def load_reward_model(run: Path):
-    from lerobot.configs.rewards import RewardModelConfig
+    from lerobot.configs import RewardModelConfig
     from lerobot.rewards.factory import get_reward_model_class
 
     folder = run / "checkpoints" / "last" / "reward_model"
@@ -102,7 +102,7 @@ def discriminator_map(model, s: np.ndarray, a: np.ndarray, draws: int) -> np.nda
     }
     total = np.zeros(s.size)
     for _ in range(draws):
-        logits = model.compute_reward(batch) - model.config.reward_offset
+        logits = model.predict_reward(batch) - model.config.reward_offset
         total += torch.sigmoid(logits).numpy()
     return (total / draws).reshape(s.shape)
 

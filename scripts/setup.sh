@@ -7,7 +7,7 @@ PYTHON=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   version=$("$PYTHON" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
   if [ "$version" != "3.12" ]; then
-    echo "error: lerobot 0.6 needs Python 3.12 but '$PYTHON' is $version (set PYTHON=/path/to/python3.12)" >&2
+    echo "error: lerobot 0.7 needs Python 3.12 but '$PYTHON' is $version (set PYTHON=/path/to/python3.12)" >&2
     exit 1
   fi
   "$PYTHON" -m venv .venv

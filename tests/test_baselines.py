@@ -224,9 +224,9 @@ def test_reward_model_save_load_round_trip(tmp_path, config_cls):
         assert k == k2 and torch.equal(v, v2)
     batch = {"observation.state": torch.randn(4, 6), "action": torch.randn(4, 2)}
     torch.manual_seed(9)
-    r1 = model.compute_reward(batch)
+    r1 = model.predict_reward(batch)
     torch.manual_seed(9)
-    assert torch.equal(r1, loaded.compute_reward(batch))
+    assert torch.equal(r1, loaded.predict_reward(batch))
 
 
 # --- the DDPM sampler ----------------------------------------------------------------------------

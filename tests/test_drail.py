@@ -74,17 +74,26 @@ def test_discriminator_loss_is_bce():
     assert stats["d_expert"] == pytest.approx(d[:4].mean().item(), rel=1e-5)
 
 
-def test_compute_reward_normalizes_raw_observations_and_offsets():
+def test_predict_reward_normalizes_raw_observations_and_offsets():
     torch.manual_seed(0)
     model = make_drail(hidden_dims=[16], reward_offset=20.0)
     model.obs_normalizer.update(torch.randn(100, 6) * 5 + 3)
     obs, act = torch.randn(6, 6) * 5 + 3, torch.randn(6, 2)
     torch.manual_seed(5)
-    reward = model.compute_reward({"observation.state": obs, "action": act})
+    reward = model.predict_reward({"observation.state": obs, "action": act})
     torch.manual_seed(5)
     expected = model.logits_normalized(model.obs_normalizer.normalize(obs), act) + 20.0
     assert reward.shape == (6,)
     assert torch.allclose(reward, expected)
+
+
+def test_lerobot_07_reward_interface():
+    """0.7's entry points: `predict_reward` for rewards, `compute_reward` is LeRobot's removed
+    stub, and `lerobot-train` is told the model is not trainable on a dataset alone."""
+    model = make_drail(hidden_dims=[16])
+    assert model.is_trainable is False
+    with pytest.raises(NotImplementedError, match="removed"):
+        model.compute_reward({"observation.state": torch.zeros(2, 6), "action": torch.zeros(2, 2)})
 
 
 def test_state_only_ignores_actions():
@@ -114,9 +123,9 @@ def test_save_load_round_trip(tmp_path):
         assert k == k2 and torch.equal(v, v2)
     batch = {"observation.state": torch.randn(4, 6), "action": torch.randn(4, 2)}
     torch.manual_seed(9)
-    r1 = model.compute_reward(batch)
+    r1 = model.predict_reward(batch)
     torch.manual_seed(9)
-    r2 = loaded.compute_reward(batch)
+    r2 = loaded.predict_reward(batch)
     assert torch.equal(r1, r2)
 
 

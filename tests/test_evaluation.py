@@ -268,8 +268,19 @@ def test_lerobot_env_registration():
     assert "is_success" in info and obs["agent_pos"].shape == (6,)
     env.close()
 
-    vec = cfg.create_envs(n_envs=2, use_async_envs=False)["drail_maze"][0]
+    # LeRobot 0.7 builds it from `sim_settings()` (its `gym` integration, no autoreset).
+    from lerobot.envs import make_env
+
+    vec = make_env(cfg, n_envs=2, use_async_envs=False)["maze"][0]
     assert vec.call("_max_episode_steps") == (MAZE.horizon, MAZE.horizon)
+    names = {f.name: f for f in vec.descriptor.features}
+    assert names["observation.state"].shape == (6,) and names["observation.state"].names == MAZE.obs_names
+    assert vec.descriptor.action_feature.names == MAZE.action_names
+    obs, info = vec.reset(seed=0)
+    raw, _ = MAZE.make_env(**MAZE.train_options).reset(seed=0)
+    np.testing.assert_array_equal(obs["observation.state"][0], raw)
+    assert info["task"] == (MAZE.description, MAZE.description)
+    assert obs["observation.images.render"].dtype == np.uint8 and len(vec.render()) == 2
     vec.close()
 
 
@@ -308,7 +319,7 @@ def test_lerobot_eval_matches_evaluate_policy(tmp_path):
     assert info["overall"]["n_episodes"] == 2
     assert info["overall"]["pc_success"] == 100.0
     metrics = info["per_task"][0]["metrics"]
-    assert info["per_task"][0]["task_group"] == "drail_maze"
+    assert info["per_task"][0]["task_group"] == "maze"
     assert metrics["successes"] == [e["success"] for e in expected]
     assert metrics["sum_rewards"] == pytest.approx([e["sum_reward"] for e in expected])
     assert len(list((out / "videos").rglob("*.mp4"))) == 2

@@ -22,7 +22,7 @@ def test_lerobot_plugin_discovery_registers_everything():
     code = (
         "from lerobot.utils.import_utils import register_third_party_plugins\n"
         "from lerobot.configs.policies import PreTrainedConfig\n"
-        "from lerobot.configs.rewards import RewardModelConfig\n"
+        "from lerobot.configs import RewardModelConfig\n"
         "from lerobot.envs.configs import EnvConfig\n"
         "assert 'ppo' not in PreTrainedConfig.get_known_choices()\n"
         "register_third_party_plugins()\n"

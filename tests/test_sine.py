@@ -149,7 +149,7 @@ def test_configs_train_and_the_reward_map_api(tmp_path, method):
         "observation.state": torch.as_tensor(s.reshape(-1, 1), dtype=torch.float32),
         "action": torch.as_tensor(a.reshape(-1, 1), dtype=torch.float32),
     }
-    d = torch.sigmoid(model.compute_reward(batch) - model.config.reward_offset)
+    d = torch.sigmoid(model.predict_reward(batch) - model.config.reward_offset)
     assert d.shape == (77,) and torch.isfinite(d).all() and ((d > 0) & (d < 1)).all()
     # the saved discriminator carries the running state statistics of [0, 10]
     assert 3.0 < float(model.obs_normalizer.mean[0]) < 7.0

@@ -137,7 +137,7 @@ def test_reward_model_forward_backward_on_frames(cls, config_cls):
     loss.backward()
     grad = first_conv_grad(model)
     assert torch.isfinite(grad).all() and grad.abs().sum() > 0  # reaches the encoder / U-Net input
-    rewards = model.compute_reward({IMG: to_unit_frames(agent), "action": actions})
+    rewards = model.predict_reward({IMG: to_unit_frames(agent), "action": actions})
     assert rewards.shape == (8,) and torch.isfinite(rewards).all()
     assert isinstance(model.obs_normalizer, IdentityNormalizer)
 
@@ -147,9 +147,9 @@ def test_reward_model_uint8_and_unit_float_frames_agree(cls, config_cls):
     model = reward_model(cls, config_cls)
     obs, actions = frames(6, seed=3), torch.rand(6, 3)
     torch.manual_seed(7)
-    from_uint8 = model.compute_reward({IMG: obs, "action": actions})
+    from_uint8 = model.predict_reward({IMG: obs, "action": actions})
     torch.manual_seed(7)
-    from_float = model.compute_reward({IMG: obs.float() / 255.0, "action": actions})
+    from_float = model.predict_reward({IMG: obs.float() / 255.0, "action": actions})
     assert torch.equal(from_uint8, from_float)
 
 
@@ -247,9 +247,9 @@ def test_image_policy_and_reward_model_round_trip(tmp_path):
         assert back.config.image_shape == SHAPE
         actions = torch.rand(3, 3)
         torch.manual_seed(3)
-        expected = model.compute_reward({IMG: obs, "action": actions})
+        expected = model.predict_reward({IMG: obs, "action": actions})
         torch.manual_seed(3)
-        assert torch.equal(back.compute_reward({IMG: obs, "action": actions}), expected)
+        assert torch.equal(back.predict_reward({IMG: obs, "action": actions}), expected)
 
 
 # --- learning -------------------------------------------------------------------------------------

@@ -2,9 +2,11 @@
 
 A reward model is a LeRobot `PreTrainedRewardModel` (config.json + model.safetensors). Its
 discriminator sees running-normalised states (the same running statistics as the policy,
-stored in the model as `obs_normalizer`) and raw actions. The public LeRobot API
-(`compute_reward`, `forward`) takes raw observations; the `*_normalized` methods are what the
-training loop calls on rollout tensors that are already normalised.
+stored in the model as `obs_normalizer`) and raw actions. The public API follows LeRobot 0.7's
+reward models: `predict_reward` (inference) and `forward` (the discriminator loss on an expert and
+an agent batch) take raw observations; the `*_normalized` methods are what the training loop
+calls on rollout tensors that are already normalised. `lerobot-train` cannot train these models
+(they need the agent's samples), so `is_trainable` is False; `lerobot-drail-train` does.
 
 Pixel tasks: with an `observation.image` input feature (set by `set_dims` from a (C, H, W)
 shape) each model switches to its image network (`lerobot_drail.vision`), and
@@ -20,7 +22,7 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
-from lerobot.configs.rewards import RewardModelConfig
+from lerobot.configs import RewardModelConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
 from lerobot.rewards.pretrained import PreTrainedRewardModel
@@ -203,8 +205,14 @@ class AdversarialRewardModel(PreTrainedRewardModel):
             return obs  # uint8 or [0, 1] frames; the image networks scale them
         return self.obs_normalizer.normalize(obs.to(torch.float32))
 
+    @property
+    def is_trainable(self) -> bool:
+        """False: adversarial training needs the policy's rollouts (`lerobot-drail-train`), not a
+        dataset alone as `lerobot-train` has."""
+        return False
+
     @torch.no_grad()
-    def compute_reward(self, batch: dict[str, Tensor]) -> Tensor:
+    def predict_reward(self, batch: dict[str, Tensor]) -> Tensor:
         """Reward of each (observation.state or observation.image, action) pair of a LeRobot
         batch, shape (B,)."""
         key = self.config.obs_key
@@ -226,8 +234,8 @@ class AdversarialRewardModel(PreTrainedRewardModel):
             return flush_denormals_in_step(torch.optim.RMSprop(params, lr=self.config.learning_rate))
         return flush_denormals_in_step(torch.optim.Adam(params, lr=self.config.learning_rate, fused=True))
 
-    def push_model_to_hub(self, cfg, state_dict=None, dataset_meta=None, **kwargs):  # noqa: D401
-        # LeRobot 0.6.1's lerobot-train passes extra arguments (upstream issue #4011).
+    def push_model_to_hub(self, cfg, *args: Any, **kwargs: Any) -> None:  # noqa: D401
+        """Not supported: publish reward models with `lerobot-drail-push`."""
         raise NotImplementedError("publish reward models with lerobot-drail-push")
 
 

@@ -9,6 +9,14 @@ For each `TaskSpec`, importing this module registers
 * a LeRobot `EnvConfig` subclass registered as `task.env_type`, so that
   `lerobot-eval --env.type=<env_type>` (and `lerobot-train --env.type=...`) work.
 
+LeRobot 0.7 builds envs from `EnvConfig.sim_settings()` through its `gym` simulator integration
+(`gym.make(gym_id, **gym_kwargs)`, vector envs without autoreset). The config passes
+`canonical=True`, so the env returns what that integration maps onto LeRobot's keys and what
+`lerobot-eval` needs for its videos: `agent_pos` (-> `observation.state`), or for pixel tasks
+`observation.image` as float (C, H, W) in [0, 1] (the values 0.6's `preprocess_observation` made
+from the uint8 frames), plus `pixels: {"render": uint8 (H, W, 3)}` (-> `observation.images.render`,
+the frame LeRobot's `render()` returns; our policies do not read it).
+
 Both are generated from the task registry; a new task only needs its `TaskSpec`.
 """
 
@@ -29,6 +37,7 @@ from lerobot_drail.tasks.registry import TaskSpec, get_task, task_names
 
 STATE_KEY = "agent_pos"
 PIXELS_KEY = "pixels"
+RENDER_NAME = "render"  # `pixels: {"render": frame}` -> `observation.images.render`
 # Passed by lerobot-eval in `reset(options=...)`; it is not a task option.
 _LEROBOT_RESET_KEYS = ("lerobot_new_rollout",)
 
@@ -79,10 +88,60 @@ class PixelsObservation(AgentPosObservation):
         return {PIXELS_KEY: np.ascontiguousarray(np.moveaxis(observation, 0, -1))}
 
 
-def make_lerobot_env(task_name: str, render_mode: str | None = "rgb_array", **options: Any) -> gym.Env:
-    """Gym entry point: the task env with `train_options` (overridden by `options`), dict obs."""
+class CanonicalObservation(AgentPosObservation):
+    """Wraps a `TaskEnv` for LeRobot 0.7's `gym` simulator integration: `{"agent_pos": obs}` (or
+    `{"observation.image": float32 (C, H, W) in [0, 1]}` for pixel tasks) plus the rendered RGB
+    frame as `{"pixels": {"render": uint8 (H, W, 3)}}`, from which `lerobot-eval` takes its videos.
+    """
+
+    def __init__(self, env: TaskEnv):
+        gym.ObservationWrapper.__init__(self, env)
+        self.task = env.task
+        self.task_description = env.task_description
+        self.horizon = env.horizon
+        self._max_episode_steps = env._max_episode_steps
+        self.is_image = len(env.observation_space.shape) == 3
+        inner = env.observation_space
+        obs_space = (
+            {OBS_IMAGE: gym.spaces.Box(0.0, 1.0, shape=inner.shape, dtype=np.float32)}
+            if self.is_image
+            else {STATE_KEY: gym.spaces.Box(inner.low, inner.high, shape=inner.shape, dtype=np.float32)}
+        )
+        frame_shape = self._probe_frame_shape()
+        self.observation_space = gym.spaces.Dict(
+            {
+                **obs_space,
+                PIXELS_KEY: gym.spaces.Dict(
+                    {RENDER_NAME: gym.spaces.Box(0, 255, shape=frame_shape, dtype=np.uint8)}
+                ),
+            }
+        )
+
+    def _probe_frame_shape(self) -> tuple[int, int, int]:
+        """The render size, from one frame (after a seeded reset: some envs render only then)."""
+        if self.env.render_mode != "rgb_array":
+            raise ValueError("LeRobot's simulator envs need render_mode='rgb_array' (for lerobot-eval's videos)")
+        self.env.reset(seed=0)
+        return tuple(np.asarray(self.env.render()).shape)
+
+    def observation(self, observation: np.ndarray) -> dict[str, Any]:
+        frame = np.ascontiguousarray(np.asarray(self.env.render(), dtype=np.uint8))
+        if self.is_image:
+            obs: dict[str, Any] = {OBS_IMAGE: np.asarray(observation, dtype=np.float32) / np.float32(255)}
+        else:
+            obs = {STATE_KEY: np.asarray(observation, dtype=np.float32)}
+        return {**obs, PIXELS_KEY: {RENDER_NAME: frame}}
+
+
+def make_lerobot_env(
+    task_name: str, render_mode: str | None = "rgb_array", canonical: bool = False, **options: Any
+) -> gym.Env:
+    """Gym entry point: the task env with `train_options` (overridden by `options`), dict obs
+    (`canonical`: LeRobot 0.7's simulator form, see `CanonicalObservation`)."""
     task = get_task(task_name)
     env = task.make_env(render_mode=render_mode, **{**task.train_options, **options})
+    if canonical:
+        return CanonicalObservation(env)
     return PixelsObservation(env) if task.is_image else AgentPosObservation(env)
 
 
@@ -119,6 +178,26 @@ class DrailEnvConfig(EnvConfig):
     @property
     def gym_kwargs(self) -> dict[str, Any]:
         return {"render_mode": self.render_mode, **self.spec.train_options, **self.options}
+
+    def sim_settings(self) -> dict[str, Any]:
+        """LeRobot 0.7's description of the simulator: the `gym` integration on our gym id, with
+        observations in its canonical form, the task's names, fps, robot and instruction."""
+        spec = self.spec
+        return {
+            "type": "gym",
+            "task": self.task,
+            "fps": self.fps,
+            "control_mode": "delta",
+            "state_names": () if spec.is_image else tuple(spec.obs_names),
+            "action_names": tuple(spec.action_names),
+            "robot_type": spec.robot_type,
+            "kwargs": {
+                "gym_id": self.gym_id,
+                "gym_kwargs": {**self.gym_kwargs, "canonical": True},
+                "disable_env_checker": self.disable_env_checker,
+                "instruction": spec.description,
+            },
+        }
 
 
 def env_features(task: TaskSpec) -> dict[str, PolicyFeature]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from lerobot.configs.rewards import RewardModelConfig
+from lerobot.configs import RewardModelConfig
 
 from lerobot_drail.rewards.base import AdversarialRewardConfig
 
