@@ -125,7 +125,7 @@ def record_expert_dataset(
         raise ValueError(f"n_episodes must be a positive integer, got {n_episodes!r}")
     if task.make_expert is None:
         raise ValueError(f"task {task.name!r} has no scripted expert to record demonstrations with")
-    _check_destination(root, overwrite)
+    check_destination(root, overwrite)
     template = _card_template(task)
 
     env_options = {**task.record_options, **(options or {})}
@@ -159,7 +159,7 @@ def record_expert_dataset(
 
         kept: list[Episode] = []
         attempts = 0
-        _write_atomically(root, write)
+        write_atomically(root, write)
     finally:
         env.close()
 
@@ -188,7 +188,7 @@ def write_episodes_dataset(
     """Writes `episodes` as a LeRobotDataset of `task` (the schema of `dataset_features`) with
     `card` as its README.md, atomically like `record_expert_dataset`."""
     root = Path(root)
-    _check_destination(root, overwrite)
+    check_destination(root, overwrite)
 
     def write(tmp: Path) -> None:
         with _new_dataset(tmp, task, repo_id) as dataset:
@@ -196,10 +196,10 @@ def write_episodes_dataset(
                 _add_episode(dataset, task, episode)
         (tmp / "README.md").write_text(card)
 
-    _write_atomically(root, write)
+    write_atomically(root, write)
 
 
-def _write_atomically(root: Path, write: Callable[[Path], None]) -> None:
+def write_atomically(root: Path, write: Callable[[Path], None]) -> None:
     """Runs `write(tmp)` on a temporary sibling of `root`, then renames it onto `root`; on any
     failure neither the temporary folder nor parents created for it are left behind."""
     created_parents = [p for p in reversed(root.parents) if not p.exists()]
@@ -217,7 +217,7 @@ def _write_atomically(root: Path, write: Callable[[Path], None]) -> None:
         raise
 
 
-def _check_destination(root: Path, overwrite: bool) -> None:
+def check_destination(root: Path, overwrite: bool) -> None:
     if not root.exists():
         return
     if not overwrite:
