@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec
 
 CODEBASE_VERSION = "v3.0"
+NEXT_OBS_KEY = "next.observation.state"
 OVERWRITE_FLAG = "--overwrite=true"
 
 
@@ -56,18 +57,25 @@ class Episode:
     actions: np.ndarray  # [T, action_dim] float32, executed (clipped) action
     rewards: np.ndarray  # [T] float32
     success: np.ndarray  # [T] bool
+    # Optional (converted datasets, `write_episodes_dataset(..., transitions=True)`): the
+    # observation after each action, the last one the episode's final observation, and the
+    # source's truncation flags.
+    next_obs: np.ndarray | None = None  # [T, obs_dim] float32
+    truncated: np.ndarray | None = None  # [T] bool
 
     def __len__(self) -> int:
         return len(self.actions)
 
     def head(self, n: int) -> Episode:
         """The first `n` transitions (an episode cut at a transition budget)."""
-        return Episode(self.obs[:n], self.actions[:n], self.rewards[:n], self.success[:n])
+        cut = [None if v is None else v[:n] for v in (self.next_obs, self.truncated)]
+        return Episode(self.obs[:n], self.actions[:n], self.rewards[:n], self.success[:n], *cut)
 
 
-def dataset_features(task: TaskSpec) -> dict[str, dict[str, Any]]:
+def dataset_features(task: TaskSpec, transitions: bool = False) -> dict[str, dict[str, Any]]:
     """The LeRobot feature schema of an expert dataset of `task` (pixel tasks store their
-    observation as the image `observation.image`, see `lerobot_drail.data.images`)."""
+    observation as the image `observation.image`, see `lerobot_drail.data.images`); with
+    `transitions` (vector tasks), also `next.observation.state` and `next.truncated`."""
     if task.is_image:
         from lerobot_drail.data.images import IMAGE_KEY, image_feature
 
@@ -76,13 +84,19 @@ def dataset_features(task: TaskSpec) -> dict[str, dict[str, Any]]:
         obs_feature = {
             "observation.state": {"dtype": "float32", "shape": (task.obs_dim,), "names": list(task.obs_names)}
         }
-    return {
+    features = {
         **obs_feature,
         "action": {"dtype": "float32", "shape": (task.action_dim,), "names": list(task.action_names)},
         "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
         "next.done": {"dtype": "bool", "shape": (1,), "names": None},
         "next.success": {"dtype": "bool", "shape": (1,), "names": None},
     }
+    if transitions:
+        if task.is_image:
+            raise ValueError(f"transitions are stored for vector tasks only, not for {task.name}")
+        features[NEXT_OBS_KEY] = {**obs_feature["observation.state"]}
+        features["next.truncated"] = {"dtype": "bool", "shape": (1,), "names": None}
+    return features
 
 
 def cards_dir() -> Path:
@@ -184,14 +198,16 @@ def write_episodes_dataset(
     episodes: Iterable[Episode],
     card: str,
     overwrite: bool = False,
+    transitions: bool = False,
 ) -> None:
     """Writes `episodes` as a LeRobotDataset of `task` (the schema of `dataset_features`) with
-    `card` as its README.md, atomically like `record_expert_dataset`."""
+    `card` as its README.md, atomically like `record_expert_dataset`. With `transitions`, every
+    episode's `next_obs` and `truncated` are stored too."""
     root = Path(root)
     check_destination(root, overwrite)
 
     def write(tmp: Path) -> None:
-        with _new_dataset(tmp, task, repo_id) as dataset:
+        with _new_dataset(tmp, task, repo_id, transitions) as dataset:
             for episode in episodes:
                 _add_episode(dataset, task, episode)
         (tmp / "README.md").write_text(card)
@@ -273,13 +289,13 @@ def _record_into(
 
 
 @contextmanager
-def _new_dataset(tmp: Path, task: TaskSpec, repo_id: str) -> Iterator[Any]:
+def _new_dataset(tmp: Path, task: TaskSpec, repo_id: str, transitions: bool = False) -> Iterator[Any]:
     """A new LeRobotDataset at `tmp` for writing episodes, finalized on every exit.
 
     On failure the parquet writers are closed before the caller deletes the folder: otherwise
     a later garbage-collected finalize() would recreate files inside it.
     """
-    dataset = _create_dataset(tmp, task, repo_id)
+    dataset = _create_dataset(tmp, task, repo_id, transitions)
     try:
         with _quiet_datasets():
             yield dataset
@@ -294,13 +310,13 @@ def _new_dataset(tmp: Path, task: TaskSpec, repo_id: str) -> Iterator[Any]:
         remove_empty_image_dirs(tmp)
 
 
-def _create_dataset(tmp: Path, task: TaskSpec, repo_id: str) -> Any:
+def _create_dataset(tmp: Path, task: TaskSpec, repo_id: str, transitions: bool = False) -> Any:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     return LeRobotDataset.create(
         repo_id,
         fps=int(task.fps),
-        features=dataset_features(task),
+        features=dataset_features(task, transitions),
         root=tmp,
         robot_type=task.robot_type,
         use_videos=False,
@@ -314,8 +330,14 @@ def _add_episode(dataset: Any, task: TaskSpec, episode: Episode) -> None:
         obs_frames = [{IMAGE_KEY: to_pil(obs)} for obs in episode.obs]
     else:
         obs_frames = [{"observation.state": obs} for obs in episode.obs]
+    transition = NEXT_OBS_KEY in dataset.features
     for t in range(len(episode)):
         last = t == len(episode) - 1
+        extra = (
+            {NEXT_OBS_KEY: episode.next_obs[t], "next.truncated": episode.truncated[t : t + 1]}
+            if transition
+            else {}
+        )
         dataset.add_frame(
             {
                 **obs_frames[t],
@@ -323,6 +345,7 @@ def _add_episode(dataset: Any, task: TaskSpec, episode: Episode) -> None:
                 "next.reward": episode.rewards[t : t + 1],
                 "next.done": np.array([last]),
                 "next.success": episode.success[t : t + 1],
+                **extra,
                 "task": task.description,
             }
         )

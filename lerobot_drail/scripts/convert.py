@@ -7,6 +7,7 @@ Examples:
     lerobot-drail-convert --task=maze --coverage=0.25 --repo_id=me/maze_expert_cov25 --overwrite=true
     lerobot-drail-convert --config_path=convert.yaml --n_episodes=50
     lerobot-drail-convert --task=maze --source=maze2d_100.pt       # -> lerobot_drail/maze_maze2d_100
+    lerobot-drail-convert --task=maze --source=minari:D4RL/pointmaze/medium-v2   # a local Minari dataset
 
 The dataset goes to `--root` (default `$HF_LEROBOT_HOME/<repo_id>`, i.e.
 `~/.cache/huggingface/lerobot/<repo_id>`, where `LeRobotDataset(repo_id)` and `lerobot-train
@@ -26,6 +27,8 @@ from lerobot.configs import parser
 
 from lerobot_drail.scripts._cli import CommandError, cli_entry, import_task_modules
 from lerobot_drail.tasks.registry import TaskSpec, get_task, task_names
+
+MINARI_PREFIX = "minari:"
 
 
 @dataclass
@@ -57,7 +60,8 @@ class ConvertConfig:
     min_return: float | None = None
     # Replace an existing dataset at root (only once the new one is complete).
     overwrite: bool = False
-    # Convert this original demonstration file (torch.save dict, see lerobot_drail.data.original)
+    # Convert this original demonstration file (torch.save dict, see lerobot_drail.data.original),
+    # or with `minari:<dataset id or folder>` a local Minari dataset (lerobot_drail.data.minari_source),
     # instead of recording the scripted expert.
     source: str | None = None
 
@@ -65,6 +69,11 @@ class ConvertConfig:
 def resolve_repo_id(cfg: ConvertConfig) -> str:
     if cfg.repo_id:
         return cfg.repo_id
+    if cfg.source and cfg.source.startswith(MINARI_PREFIX):
+        ref = cfg.source.removeprefix(MINARI_PREFIX)
+        name = Path(ref).name if Path(ref).expanduser().exists() else ref
+        stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._-") or "minari"
+        return f"lerobot_drail/{cfg.task}_{stem}"
     if cfg.source:
         stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(cfg.source).stem).strip("._-") or "original"
         return f"lerobot_drail/{cfg.task}_{stem}"
@@ -134,6 +143,8 @@ def convert(cfg: ConvertConfig) -> None:
     repo_id, root = resolve_repo_id(cfg), resolve_root(cfg)
     if root.exists() and not cfg.overwrite:
         raise FileExistsError(f"{root} already exists; pass --overwrite=true to replace it")
+    if cfg.source is not None and cfg.source.startswith(MINARI_PREFIX):
+        return _convert_minari(cfg, task, repo_id, root)
     if cfg.source is not None:
         return _convert_source(cfg, task, repo_id, root)
     options = {} if cfg.coverage is None else {"coverage": cfg.coverage}
@@ -207,6 +218,30 @@ def _convert_source(cfg: ConvertConfig, task: TaskSpec, repo_id: str, root: Path
         f"  episodes: {n_episodes}  frames: {len(demos)}"
         + (f"  (dropped {demos.n_dropped} after the last done)" if demos.n_dropped else "")
         + f"\n  {success}\n"
+        f"load it with:\n"
+        f"  from lerobot_drail.data.load import load_expert_transitions\n"
+        f"  data = load_expert_transitions({str(root)!r}, trim_at_success=False)\n"
+        f"  # or: LeRobotDataset({repo_id!r}, root={str(root)!r})"
+    )
+
+
+def _convert_minari(cfg: ConvertConfig, task: TaskSpec, repo_id: str, root: Path) -> None:
+    from lerobot_drail.data.minari_source import convert_minari
+
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    print(f"converting {cfg.source} ({task.name}) into {root} ...", flush=True)
+    demos = convert_minari(cfg.source, task, root, repo_id, overwrite=cfg.overwrite)
+    layout = " + ".join(f"{key} ({dim})" for key, dim in demos.layout)
+    success = (
+        f"next.success from info {demos.success_key!r}"
+        if demos.success_key
+        else "no success info: next.success is false everywhere"
+    )
+    print(
+        f"wrote {root}\n"
+        f"  repo_id: {repo_id}  (from Minari {demos.dataset_id}, observation.state = {layout})\n"
+        f"  episodes: {len(demos.episodes)}  frames: {demos.n_frames}  fps: {demos.fps} ({demos.fps_source})\n"
+        f"  {success}\n"
         f"load it with:\n"
         f"  from lerobot_drail.data.load import load_expert_transitions\n"
         f"  data = load_expert_transitions({str(root)!r}, trim_at_success=False)\n"
