@@ -165,3 +165,20 @@ def test_lerobot_finds_our_frame_scorer(trained_drail):
     scorer = make_frame_scorer(DrailRewardModel.from_pretrained(trained_drail))
     assert isinstance(scorer, AdversarialFrameScorer) and scorer.n_samples == 8
     assert set(scorer.descriptors) == {"reward"} and scorer.provenance["model"]["type"] == "drail"
+
+
+def test_reward_model_path_accepts_run_and_checkpoint_folders(tmp_path, trained_drail):
+    import shutil
+
+    step = tmp_path / "run" / "checkpoints" / "000100"
+    (step / "pretrained_model").mkdir(parents=True)
+    (step / "pretrained_model" / "config.json").write_text('{"type": "ppo"}')
+    shutil.copytree(trained_drail, step / "reward_model")
+    (tmp_path / "run" / "checkpoints" / "last").symlink_to("000100")
+    expected = (step / "reward_model").resolve()
+    for ref in (tmp_path / "run", step.parent / "last", step, step / "reward_model"):
+        assert score_cmd.resolve_reward_dir(str(ref), None).resolve() == expected, ref
+    bare = tmp_path / "policy_only"
+    shutil.copytree(step / "pretrained_model", bare)
+    with pytest.raises(FileNotFoundError, match="no reward model"):
+        score_cmd.resolve_reward_dir(str(bare), None)

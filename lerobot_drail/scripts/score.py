@@ -15,9 +15,12 @@ value per frame; `--column` renames it), its statistics, and the source's card w
 naming the model; the source dataset is not changed. The copy is written into a temporary
 sibling folder and renamed onto `--output_root` once complete.
 
-LeRobot's own `lerobot-score --reward_model.discover_packages_path=lerobot_drail
+LeRobot's own `lerobot-score --plugin.discover_packages_path=lerobot_drail
 --reward_model.path=<reward_model folder> --repo_id=... --root=...` uses the same scorer
-(`lerobot_drail.rewards.scoring`) but stores the scores beside the dataset, in `scores/<name>.parquet`.
+(`lerobot_drail.rewards.scoring`) but stores the scores beside the dataset, in
+`<root>/scores/<type>.parquet` (it imports no plugin by itself, hence the flag; any
+`--<name>.discover_packages_path` works, but not under `--reward_model.`, whose arguments go to
+the model's config).
 """
 
 # No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
