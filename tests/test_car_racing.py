@@ -163,6 +163,34 @@ def test_lerobot_env_exposes_pixels():
     env.close()
 
 
+def test_lerobot_07_sim_env_gives_unit_frames_and_admits_an_image_policy():
+    """Through LeRobot 0.7's `make_env` (sim_settings, gym integration) the frames arrive as
+    `observation.image` float (2, 64, 64) in [0, 1], the values 0.6's preprocessing made, and a
+    checkpoint with that VISUAL input is admitted by lerobot-eval's check."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot.envs import make_env
+    from lerobot.envs.configs import EnvConfig
+    from lerobot.envs.utils import validate_checkpoint
+
+    from lerobot_drail.policies.bc.configuration_bc import BCConfig
+
+    cfg = EnvConfig.get_choice_class(TASK.env_type)()
+    vec = make_env(cfg, n_envs=1)[TASK.name][0]
+    obs, _ = vec.reset(seed=2)
+    raw, _ = TASK.make_env().reset(seed=2)
+    image = obs["observation.image"][0]
+    assert image.dtype == np.float32 and image.shape == (2, 64, 64)
+    np.testing.assert_array_equal(image, raw.astype(np.float32) / np.float32(255))
+    assert obs["observation.images.render"].dtype == np.uint8
+    policy = BCConfig(
+        input_features={"observation.image": PolicyFeature(FeatureType.VISUAL, (2, 64, 64))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (TASK.action_dim,))},
+        device="cpu",
+    )
+    validate_checkpoint(vec.descriptor, policy, {})
+    vec.close()
+
+
 def test_batched_env_vector_tasks_unchanged():
     envs = BatchedEnv([get_task("maze").make_env() for _ in range(2)])
     obs = envs.reset(seed=0)
