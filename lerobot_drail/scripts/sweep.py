@@ -1,0 +1,89 @@
+"""`lerobot-drail-sweep`: a grid of `lerobot-drail-train` runs on Ray, resumable.
+
+    lerobot-drail-sweep --config_path=configs/sweeps/generalization_cpu.yaml
+    lerobot-drail-sweep --config_path=configs/sweeps/main.yaml --seeds='[1,2]' --max_concurrent=4
+    lerobot-drail-sweep --config_path=configs/sweeps/main.yaml --address=ray://head:10001
+    lerobot-drail-sweep --config_path=configs/sweeps/main.yaml --dry_run=true
+
+Each run is a normal run folder `<output_dir>/<task>/<method>/<axis>=<value>/seed<k>` (log
+beside it, `seed<k>.log`). Rerunning the command skips finished runs (final evaluation in the
+last checkpoint), resumes unfinished ones from their last checkpoint (`--resume=true`) and
+restarts those that stopped before their first one. `lerobot-drail-report <output_dir>`
+summarises the sweep.
+"""
+
+# No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
+# real annotation of the wrapped function's first argument.
+import json
+import os
+from pathlib import Path
+
+from lerobot.configs import parser
+
+from lerobot_drail.scripts._cli import CommandError, cli_entry
+from lerobot_drail.sweep.grid import RunState, SweepConfig, expand, run_state
+from lerobot_drail.sweep.runner import cluster_cpus, convert_dataset, init_ray, run_all
+
+MANIFEST = "sweep.json"
+
+
+def sweep_dir_of(cfg: SweepConfig) -> Path:
+    if cfg.output_dir is not None:
+        return Path(cfg.output_dir)
+    config_path = parser.parse_arg("config_path")
+    stem = Path(config_path).stem if config_path else "sweep"
+    return Path("outputs/sweeps") / stem
+
+
+@parser.wrap()
+def _sweep(cfg: SweepConfig) -> None:
+    sweep_dir = sweep_dir_of(cfg).resolve()
+    cwd = os.getcwd()
+    runs = expand(cfg, sweep_dir, Path(cwd))
+    states = {r.folder: run_state(r.folder) for r in runs}
+    todo = [r for r in runs if states[r.folder] is not RunState.FINISHED]
+    todo.sort(key=lambda r: states[r.folder] is not RunState.RESUMABLE)  # resume first (stable)
+    n_resume = sum(states[r.folder] is RunState.RESUMABLE for r in todo)
+    print(
+        f"sweep {sweep_dir}: {len(runs)} runs, {len(runs) - len(todo)} finished, "
+        f"{n_resume} to resume, {len(todo) - n_resume} to start",
+        flush=True,
+    )
+    if cfg.dry_run:
+        for r in runs:
+            print(f"  {states[r.folder].value:9s} {r.name}: {' '.join(r.command(states[r.folder])[2:])}")
+        return
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    manifest = {
+        "runs": [
+            {"task": r.task, "method": r.method, "seed": r.seed, "axis": r.axis, "value": r.value,
+             "folder": str(r.folder.relative_to(sweep_dir))}
+            for r in runs
+        ]
+    }
+    (sweep_dir / MANIFEST).write_text(json.dumps(manifest, indent=2))
+    if not todo:
+        print(f"nothing to run; report: lerobot-drail-report {sweep_dir}")
+        return
+    for r in todo:
+        convert_dataset(r, cwd)
+    local_cpus = None
+    if cfg.max_concurrent is not None:
+        local_cpus = max(float(os.cpu_count() or 1), cfg.max_concurrent * cfg.cpus_per_run)
+    init_ray(cfg.address, local_cpus)
+    concurrency = cfg.max_concurrent or max(1, int(cluster_cpus() // cfg.cpus_per_run))
+    print(f"Ray: {cluster_cpus():g} CPUs, {concurrency} runs at once", flush=True)
+    echo = lambda line: print(line, flush=True)  # noqa: E731
+    failed = run_all(todo, concurrency, cfg.cpus_per_run, cwd, len(runs), len(runs) - len(todo), echo)
+    if failed:
+        raise CommandError(
+            f"{len(failed)} of {len(todo)} runs failed ({', '.join(r.name for r in failed)}); "
+            "see their logs, then rerun the sweep to retry them"
+        )
+    print(f"all {len(runs)} runs finished; report: lerobot-drail-report {sweep_dir}")
+
+
+main = cli_entry(_sweep)
+
+if __name__ == "__main__":
+    main()

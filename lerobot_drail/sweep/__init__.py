@@ -1,0 +1,1 @@
+"""Sweeps of training runs (`lerobot-drail-sweep`) and their report (`lerobot-drail-report`)."""

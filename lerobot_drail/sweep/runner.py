@@ -1,0 +1,148 @@
+"""Running a sweep's training runs as Ray tasks (one `lerobot-drail-train` subprocess each)."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from lerobot_drail.sweep.grid import Run, RunState, final_eval_info, run_state
+
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGKILL when the Ray worker that started it dies (Linux), so killing
+    the sweep never leaves a training process writing into a run folder."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def log_path(run: Run) -> Path:
+    """The run's training log, beside its folder (which a clean restart removes)."""
+    return run.folder.with_name(run.folder.name + ".log")
+
+
+def train_run(run: Run, cwd: str) -> tuple[int, float]:
+    """Start, resume or restart one run in a subprocess; (exit status, seconds)."""
+    start = time.monotonic()
+    state = run_state(run.folder)
+    if state is RunState.FINISHED:
+        return 0, 0.0
+    if state is RunState.NEW and run.folder.exists():
+        shutil.rmtree(run.folder)  # stopped before its first checkpoint: nothing to resume
+    run.folder.parent.mkdir(parents=True, exist_ok=True)
+    cmd = run.command(state)
+    with open(log_path(run), "a") as log:
+        log.write(f"\n# {time.strftime('%Y-%m-%d %H:%M:%S')} {state.value}: {subprocess.list2cmdline(cmd)}\n")
+        log.flush()
+        rc = subprocess.call(cmd, cwd=cwd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
+    return rc, time.monotonic() - start
+
+
+def convert_dataset(run: Run, cwd: str) -> None:
+    """Record the dataset a run's axis value needs (`axis.convert`) when it is missing."""
+    if run.convert is None or run.dataset_root is None:
+        return
+    root = run.dataset_root if run.dataset_root.is_absolute() else Path(cwd) / run.dataset_root
+    if root.exists():
+        return
+    cmd = [sys.executable, "-m", "lerobot_drail.scripts.convert", f"--task={run.task}", f"--root={root}"]
+    cmd += [a for a in run.convert if not a.startswith(("--root=", "--task="))]
+    print(f"recording the dataset {root}: {subprocess.list2cmdline(cmd)}", flush=True)
+    rc = subprocess.call(cmd, cwd=cwd)
+    if rc != 0:
+        raise RuntimeError(f"recording {root} failed (exit status {rc})")
+
+
+def init_ray(address: str | None, num_cpus: float | None) -> None:
+    """Connect to `address` (or $RAY_ADDRESS), else start an embedded local Ray."""
+    import ray
+
+    if ray.is_initialized():
+        return
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    if address:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+
+
+def cluster_cpus() -> float:
+    import ray
+
+    return float(ray.cluster_resources().get("CPU", 1.0))
+
+
+def duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}h{m:02d}m" if h else f"{m}m{s:02d}s"
+
+
+def result_text(run: Run) -> str:
+    info = final_eval_info(run.folder)
+    if info is None:
+        return "no final evaluation"
+    overall = info.get("overall", {})
+    parts = []
+    if overall.get("pc_success") is not None:
+        parts.append(f"success {overall['pc_success']:.1f}%")
+    if overall.get("avg_sum_reward") is not None:
+        parts.append(f"return {overall['avg_sum_reward']:.1f}")
+    return ", ".join(parts) or "finished"
+
+
+def run_all(
+    runs: list[Run],
+    concurrency: int,
+    cpus_per_run: float,
+    cwd: str,
+    n_total: int,
+    n_done: int,
+    echo: Callable[[str], None] = print,
+) -> list[Run]:
+    """Run `runs` as Ray tasks, at most `concurrency` at once; print one line per finished run
+    with the overall count and an ETA. Returns the runs that failed."""
+    import ray
+
+    task = ray.remote(num_cpus=cpus_per_run, max_retries=0)(train_run)
+    pending = list(runs)
+    in_flight: dict[ray.ObjectRef, tuple[Run, float]] = {}
+    failed: list[Run] = []
+    durations: list[float] = []
+    started = time.monotonic()
+    while pending or in_flight:
+        while pending and len(in_flight) < concurrency:
+            run = pending.pop(0)
+            in_flight[task.remote(run, cwd)] = (run, time.monotonic())
+        ready, _ = ray.wait(list(in_flight), num_returns=1)
+        run, _ = in_flight.pop(ready[0])
+        try:
+            rc, seconds = ray.get(ready[0])
+        except Exception as e:  # a worker lost or the task raised: the run is left to a rerun
+            rc, seconds = -1, 0.0
+            echo(f"  ({type(e).__name__}: {' '.join(str(e).split())[:200]})")
+        n_done += 1
+        remaining = len(pending) + len(in_flight)
+        if rc == 0:
+            durations.append(seconds)
+            eta = remaining * (sum(durations) / len(durations)) / concurrency
+            status = f"finished {run.name}: {result_text(run)} ({duration(seconds)})"
+        else:
+            failed.append(run)
+            eta = None
+            if durations:
+                eta = remaining * (sum(durations) / len(durations)) / concurrency
+            status = f"FAILED {run.name} (exit status {rc}; log {log_path(run)})"
+        eta_text = f", ETA {duration(eta)}" if eta is not None and remaining else ""
+        elapsed = duration(time.monotonic() - started)
+        echo(f"[{n_done}/{n_total}] {status}; {remaining} to go, {elapsed} elapsed{eta_text}")
+    return failed
