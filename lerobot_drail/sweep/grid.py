@@ -160,8 +160,39 @@ class Run:
         return cmd + (["--resume=true"] if state is RunState.RESUMABLE else [])
 
 
+def check_field(config: dict[str, Any], dotted: str) -> None:
+    """Raise ValueError unless `dotted` names a `lerobot-drail-train` field of this run config
+    (`env_options.<name>` is always accepted: options are checked by the task)."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.configs.rewards import RewardModelConfig
+
+    from lerobot_drail.configs import TrainConfig
+
+    head, _, rest = dotted.partition(".")
+    if head == "env_options" and rest:
+        return
+    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
+    if head not in fields:
+        raise ValueError(f"axis field {dotted}: TrainConfig has no field {head}")
+    if not rest:
+        return
+    section = config.get(head, {}) if isinstance(config.get(head, {}), dict) else {}
+    if head in ("policy", "reward_model"):
+        registry = PreTrainedConfig if head == "policy" else RewardModelConfig
+        if head == "reward_model" and config.get("reward_model", "absent") is None:
+            raise ValueError(f"axis field {dotted}: this run config has no reward model")
+        cls = registry.get_choice_class(section.get("type", "ppo" if head == "policy" else "drail"))
+    else:
+        cls = type(fields[head].default_factory())  # type: ignore[misc]
+    name = rest.split(".")[0]
+    if not dataclasses.is_dataclass(cls) or name not in {f.name for f in dataclasses.fields(cls)}:
+        raise ValueError(f"axis field {dotted}: {head} ({cls.__name__}) has no field {name}")
+
+
 def _axis_args(axis: AxisSettings, config: dict[str, Any], value: float) -> tuple[list[str], dict[str, str]]:
     """The train arguments that put the run at `value`, and the `also` fields it sets."""
+    if axis.field is not None:
+        check_field(config, axis.field)
     text = format_value(value)
     also = {k: v.format(value=text) for k, v in axis.also.items()}
     args = [f"--{k}={v}" for k, v in also.items()]
