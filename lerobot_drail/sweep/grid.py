@@ -39,7 +39,9 @@ class AxisSettings:
     also: dict[str, str] = dataclasses.field(default_factory=dict)
     convert: list[str] = dataclasses.field(default_factory=list)
 
-    def __post_init__(self) -> None:
+    def check(self) -> None:
+        """Fill the default name; ValueError for an inconsistent axis (checked by SweepConfig,
+        whose error draccus reports in one line)."""
         if self.field is None and not self.also:
             raise ValueError("axis needs a field (or `also` templates)")
         if self.name is None:
@@ -94,6 +96,8 @@ class SweepConfig:
             seeds = self.seeds if self.seeds is not None else grid.seeds
             if not grid.tasks or not grid.methods or not seeds:
                 raise ValueError(f"grid {i} is empty: it needs tasks, methods and seeds")
+            if grid.axis is not None:
+                grid.axis.check()
         if not self.grids:
             raise ValueError("the sweep has no grids (an empty grid)")
 

@@ -2,48 +2,20 @@
 
 from __future__ import annotations
 
-import ctypes
 import os
-import shutil
-import signal
 import subprocess
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+from lerobot_drail.sweep import worker
 from lerobot_drail.sweep.grid import Run, RunState, final_eval_info, run_state
-
-PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    """In the child: get SIGKILL when the Ray worker that started it dies (Linux), so killing
-    the sweep never leaves a training process writing into a run folder."""
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
 def log_path(run: Run) -> Path:
     """The run's training log, beside its folder (which a clean restart removes)."""
     return run.folder.with_name(run.folder.name + ".log")
-
-
-def train_run(run: Run, cwd: str) -> tuple[int, float]:
-    """Start, resume or restart one run in a subprocess; (exit status, seconds)."""
-    start = time.monotonic()
-    state = run_state(run.folder)
-    if state is RunState.FINISHED:
-        return 0, 0.0
-    if state is RunState.NEW and run.folder.exists():
-        shutil.rmtree(run.folder)  # stopped before its first checkpoint: nothing to resume
-    run.folder.parent.mkdir(parents=True, exist_ok=True)
-    cmd = run.command(state)
-    with open(log_path(run), "a") as log:
-        log.write(f"\n# {time.strftime('%Y-%m-%d %H:%M:%S')} {state.value}: {subprocess.list2cmdline(cmd)}\n")
-        log.flush()
-        rc = subprocess.call(cmd, cwd=cwd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
-    return rc, time.monotonic() - start
 
 
 def convert_dataset(run: Run, cwd: str) -> None:
@@ -113,7 +85,8 @@ def run_all(
     with the overall count and an ETA. Returns the runs that failed."""
     import ray
 
-    task = ray.remote(num_cpus=cpus_per_run, max_retries=0)(train_run)
+    ray.cloudpickle.register_pickle_by_value(worker)
+    task = ray.remote(num_cpus=cpus_per_run, max_retries=0)(worker.train_run)
     pending = list(runs)
     in_flight: dict[ray.ObjectRef, tuple[Run, float]] = {}
     failed: list[Run] = []
@@ -122,7 +95,9 @@ def run_all(
     while pending or in_flight:
         while pending and len(in_flight) < concurrency:
             run = pending.pop(0)
-            in_flight[task.remote(run, cwd)] = (run, time.monotonic())
+            state = run_state(run.folder)
+            ref = task.remote(run.command(state), str(run.folder), str(log_path(run)), state is RunState.NEW, cwd)
+            in_flight[ref] = (run, time.monotonic())
         ready, _ = ray.wait(list(in_flight), num_returns=1)
         run, _ = in_flight.pop(ready[0])
         try:

@@ -1,0 +1,194 @@
+"""`lerobot-drail-sweep` on a local Ray and `lerobot-drail-report`: a killed sweep resumes
+without redoing finished runs, bad sweep files fail in one line, statistics by hand."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("ray")
+
+from lerobot_drail import checkpoint as ckpt  # noqa: E402
+from lerobot_drail.sweep.grid import RunState, run_state  # noqa: E402
+from lerobot_drail.sweep.report import collect_comparison, summarise  # noqa: E402
+from lerobot_drail.sweep.stats import iqm, mean_std, stratified_bootstrap_ci  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def sweep_file(path: Path, dataset: Path, out: Path, drail_steps: int = 8192) -> Path:
+    """Two tiny Maze runs: BC (one epoch) and DRAIL (a checkpoint every 1024 env steps)."""
+    path.write_text(
+        f"""output_dir: {out}
+max_concurrent: 2
+overrides: [--dataset.root={dataset}, --dataset.repo_id=test/maze_expert, --eval.n_episodes=2,
+            --eval.n_envs=2, --ppo.n_envs=4, --ppo.n_steps=64, --ppo.n_epochs=2, --ppo.n_minibatches=4]
+online_overrides: [--total_env_steps={drail_steps}, --save_every_env_steps=1024, --eval.every_env_steps=0]
+offline_overrides: [--epochs=1]
+grids:
+  - tasks: [maze]
+    methods: [bc, drail]
+    seeds: [1]
+"""
+    )
+    return path
+
+
+def training_processes(folder: Path) -> list[int]:
+    """Pids of live processes whose command line names `folder`."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if f"--output_dir={folder}" in cmdline:
+                pids.append(int(entry.name))
+    return pids
+
+
+def test_killed_sweep_resumes_and_reports(maze_dataset, tmp_path, capsys):
+    from lerobot_drail.scripts.report import main as report_main
+    from lerobot_drail.scripts.sweep import main as sweep_main
+
+    out = tmp_path / "sweep"
+    config = sweep_file(tmp_path / "sweep.yaml", maze_dataset, out)
+    bc, drail = out / "maze" / "bc" / "seed1", out / "maze" / "drail" / "seed1"
+    log = open(tmp_path / "first.log", "w")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lerobot_drail.scripts.sweep", f"--config_path={config}"],
+        cwd=REPO,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    deadline = time.monotonic() + 240
+    try:
+        while not (run_state(bc) is RunState.FINISHED and ckpt.last_checkpoint(drail) is not None):
+            assert proc.poll() is None, (tmp_path / "first.log").read_text()
+            assert time.monotonic() < deadline, "the sweep made no progress"
+            time.sleep(0.2)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)  # the sweep, mid-run
+        proc.wait()
+    assert run_state(drail) is RunState.RESUMABLE, "DRAIL finished before the kill: raise its budget"
+    # Ray's processes share the sweep's fate, and the trainer dies with its Ray worker.
+    deadline = time.monotonic() + 60
+    while training_processes(drail):
+        assert time.monotonic() < deadline, "a training process outlived the killed sweep"
+        time.sleep(0.5)
+    bc_eval = ckpt.last_checkpoint(bc) / "eval_info.json"
+    bc_written = bc_eval.stat().st_mtime_ns
+    bc_log = (out / "maze" / "bc" / "seed1.log").read_text()
+    capsys.readouterr()
+
+    import ray
+
+    try:
+        sweep_main([f"--config_path={config}"])
+    finally:
+        ray.shutdown()
+    printed = capsys.readouterr().out
+    assert "2 runs, 1 finished, 1 to resume, 0 to start" in printed
+    assert "[2/2] finished maze/drail seed 1" in printed and "ETA" not in printed.splitlines()[-2]
+    assert bc_eval.stat().st_mtime_ns == bc_written  # not redone
+    assert (out / "maze" / "bc" / "seed1.log").read_text() == bc_log
+    drail_log = (out / "maze" / "drail" / "seed1.log").read_text()
+    assert "resumable:" in drail_log and "--resume=true" in drail_log
+    assert run_state(drail) is RunState.FINISHED
+
+    report_main([str(out)])
+    for name in ("report.md", "report.json", "report_curves_maze.png"):
+        assert (out / name).is_file(), name
+    text = (out / "report.md").read_text()
+    assert "| maze | - | mean +- std |" in text and "DRAIL" in text and "61.6 +- 4.0" in text  # paper's BC
+
+
+def test_bad_sweep_files_fail_in_one_line(tmp_path, capsys):
+    from lerobot_drail.scripts.sweep import main as sweep_main
+
+    cases = {
+        "unknown field": ("grids:\n  - {tasks: [maze], methods: [drail], seeds: [1], bogus: 3}\n", "bogus"),
+        "empty grid": ("grids:\n  - {tasks: [maze], methods: [], seeds: [1]}\n", "empty"),
+        "no grids": ("grids: []\n", "no grids"),
+        "unknown axis field": (
+            "grids:\n  - {tasks: [maze], methods: [drail], seeds: [1],"
+            " axis: {field: reward_model.learning_rat, values: [1]}}\n",
+            "learning_rat",
+        ),
+        "axis without values": (
+            "grids:\n  - {tasks: [maze], methods: [drail], seeds: [1], axis: {field: seed}}\n",
+            "no values",
+        ),
+    }
+    for name, (text, words) in cases.items():
+        path = tmp_path / f"{name.replace(' ', '_')}.yaml"
+        path.write_text(f"output_dir: {tmp_path / 'out'}\n" + text)
+        with pytest.raises(SystemExit) as exc:
+            sweep_main([f"--config_path={path}", "--dry_run=true"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert exc.value.code == 2, name
+        assert len(err) == 1 and err[0].startswith("error: ") and words in err[0], (name, err)
+    assert not (tmp_path / "out").exists()
+
+
+def test_axis_arguments(tmp_path, capsys):
+    from lerobot_drail.scripts.sweep import main as sweep_main
+
+    path = tmp_path / "lr.yaml"
+    path.write_text(
+        f"""output_dir: {tmp_path / 'out'}
+grids:
+  - tasks: [maze]
+    methods: [drail]
+    seeds: [1]
+    axis: {{field: policy.optimizer_lr, name: lr_multiple, scale: true, values: [0.2, 5]}}
+  - tasks: [fetch_push]
+    methods: [gail]
+    seeds: [2]
+    axis: {{field: env_options.noise, values: [1.25]}}
+"""
+    )
+    sweep_main([f"--config_path={path}", "--dry_run=true"])
+    lines = capsys.readouterr().out.splitlines()
+    assert "3 runs, 0 finished, 0 to resume, 3 to start" in lines[0]
+    assert "--policy.optimizer_lr=2e-05 " in lines[1] and "maze/drail/lr_multiple=0.2/seed1" in lines[1]
+    assert "--policy.optimizer_lr=0.0005 " in lines[2]
+    assert '--env_options={"noise": 1.25} ' in lines[3] and "fetch_push/gail/noise=1.25/seed2" in lines[3]
+
+
+def test_statistics_by_hand():
+    assert iqm([4, 1, 3, 2]) == 2.5  # drop 1 and 4
+    assert iqm([0, 1, 2, 3, 4, 5, 6, 100]) == 3.5  # drop 0, 1 and 6, 100
+    assert iqm([5, 1, 3]) == 3.0  # fewer than 4: the mean
+    mean, std = mean_std([1.0, 2.0, 3.0])
+    assert mean == 2.0 and math.isclose(std, math.sqrt(2 / 3))
+    assert mean_std([7.0]) == (7.0, 0.0)
+    # Mean of two seeds {0, 1}: resamples give 0, 0.5, 1 with probabilities 1/4, 1/2, 1/4, so
+    # the 2.5th and 97.5th percentiles are 0 and 1.
+    assert stratified_bootstrap_ci([[0.0, 1.0]], np.mean, reps=4000) == (0.5, 0.0, 1.0)
+    # Stratified: each task keeps its own runs, so {0, 0} and {1, 1} always average 0.5 (an
+    # unstratified resample of the four scores would not).
+    assert stratified_bootstrap_ci([[0.0, 0.0], [1.0, 1.0]], np.mean, reps=500) == (0.5, 0.5, 0.5)
+    point, low, high = stratified_bootstrap_ci([[10, 20, 30, 40, 50]], iqm, reps=2000, seed=1)
+    assert point == 30.0 and 10 <= low < point < high <= 50
+
+
+def test_report_reads_the_committed_comparison():
+    summary = summarise(collect_comparison(REPO / "results" / "maze_comparison.json"), reps=200)
+    bc = next(c for c in summary["cells"] if c["method"] == "bc")
+    assert bc["final_per_seed"] == {1: pytest.approx(57.0), 2: 64.0, 3: 64.0}
+    assert bc["mean"] == pytest.approx(185 / 3) and bc["std"] == pytest.approx(math.sqrt(98 / 9))
+    assert bc["iqm"] == pytest.approx(185 / 3)  # 3 seeds: the IQM is the mean
+    assert bc["paper"] == [61.6, 3.98]
+    assert {c["method"] for c in summary["cells"]} == {
+        "bc", "diffusion_mlp", "gail", "gail_gp", "wail", "diffail", "drail"
+    }
