@@ -27,10 +27,10 @@ def train_run(cmd: list[str], folder: str, log: str, restart: bool, cwd: str) ->
     removes a folder left without a checkpoint. Returns (exit status, seconds)."""
     start = time.monotonic()
     run_dir = Path(folder)
+    state = "restart" if restart and run_dir.exists() else ("resumable" if "--resume=true" in cmd else "new")
     if restart and run_dir.exists():
         shutil.rmtree(run_dir)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
-    state = "restart" if restart else ("resumable" if "--resume=true" in cmd else "new")
     with open(log, "a") as f:
         f.write(f"\n# {time.strftime('%Y-%m-%d %H:%M:%S')} {state}: {subprocess.list2cmdline(cmd)}\n")
         f.flush()
