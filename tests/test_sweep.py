@@ -192,3 +192,24 @@ def test_report_reads_the_committed_comparison():
     assert {c["method"] for c in summary["cells"]} == {
         "bc", "diffusion_mlp", "gail", "gail_gp", "wail", "diffail", "drail"
     }
+
+
+def test_summary_of_an_axis_study_by_hand():
+    from lerobot_drail.sweep.report import RunResult, markdown
+
+    def run(task: str, seed: int, final: float | None, value: float = 0.25) -> RunResult:
+        return RunResult(task, "drail", seed, "coverage" if task == "maze" else "noise", value, "success", final)
+
+    results = [run("maze", 1, 80.0), run("maze", 2, 90.0), run("maze", 3, None)]
+    results += [run("fetch_push", 1, 20.0, 0.25), run("fetch_push", 2, 40.0, 0.25)]
+    summary = summarise(results, reps=300)
+    maze = next(c for c in summary["cells"] if c["task"] == "maze")
+    assert (maze["n_runs"], maze["n_finished"], maze["mean"], maze["std"]) == (3, 2, 85.0, 5.0)
+    assert maze["paper"] == [91.00, 3.24]  # the paper's DRAIL at 25 % coverage
+    fetch = next(c for c in summary["cells"] if c["task"] == "fetch_push")
+    assert fetch["paper"] is None  # the paper has no FetchPush at noise 0.25
+    # Different axes: no aggregate across these two tasks.
+    assert summary["aggregate"] == []
+    text = markdown(summary, "synthetic", [])
+    assert "| maze | coverage=0.25 | mean +- std | 85.0 +- 5.0 (2/3) |" in text
+    assert "| | | paper | 91.0 +- 3.2 |" in text and "seed 3: unfinished" in text
