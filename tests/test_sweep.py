@@ -24,6 +24,12 @@ from lerobot_drail.sweep.stats import iqm, mean_std, stratified_bootstrap_ci  # 
 REPO = Path(__file__).resolve().parents[1]
 
 
+@pytest.fixture(autouse=True)
+def in_repo(monkeypatch):
+    """Sweeps find `configs/<task>/<method>.yaml` from the working directory."""
+    monkeypatch.chdir(REPO)
+
+
 def sweep_file(path: Path, dataset: Path, out: Path, drail_steps: int = 8192) -> Path:
     """Two tiny Maze runs: BC (one epoch) and DRAIL (a checkpoint every 1024 env steps)."""
     path.write_text(
