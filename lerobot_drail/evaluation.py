@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from lerobot_drail.files import check_folder
 from lerobot_drail.hub import Checkpoint, recorded_task, resolve_checkpoint, resolve_pretrained
 from lerobot_drail.tasks.registry import TaskSpec
 
@@ -56,6 +57,7 @@ def load_policy(
     folder = ckpt.pretrained_dir
     if not (folder / "model.safetensors").is_file():
         raise FileNotFoundError(f"{folder} has a config.json but no model.safetensors")
+    check_folder(folder)  # truncated weights, invalid JSON: one clear error before loading
     try:
         config = PreTrainedConfig.from_pretrained(folder)
     except Exception as e:  # draccus/JSON errors, unknown policy type

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from lerobot_drail.files import dangling_link_error, read_json
+
 HUB_ENV_VAR = "LEROBOT_DRAIL_HUB"
 DEFAULT_HUB_DIR = Path("~/.cache/lerobot_drail/hub")
 HUBS = ("local", "hf")
@@ -76,11 +78,16 @@ def resolve_checkpoint(path: str | Path) -> Checkpoint:
     """Accepts `<run>`, `<run>/checkpoints/last`, `.../<step>`, `.../<step>/pretrained_model` or
     any folder with a config.json (e.g. a published repo)."""
     path = Path(path).expanduser()
+    if path.is_symlink() and not path.exists():
+        raise dangling_link_error(path)
     if not path.exists():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     if not path.is_dir():
         raise NotADirectoryError(f"checkpoint {path} is not a folder")
     path = path.resolve()  # follows the `last` symlink
+    last = path / "checkpoints" / "last"
+    if last.is_symlink() and not last.exists():
+        raise dangling_link_error(last)
     candidates = [path, path / PRETRAINED_DIR, path / "checkpoints" / "last" / PRETRAINED_DIR]
     for cand in candidates:
         if (cand / "config.json").is_file():
@@ -100,12 +107,10 @@ def resolve_checkpoint(path: str | Path) -> Checkpoint:
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:
+    """A JSON object file of a checkpoint (None if absent; `CorruptFileError` if invalid)."""
     if not path.is_file():
         return None
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{path} is not valid JSON: {e}") from e
+    data = read_json(path)
     return data if isinstance(data, dict) else None
 
 
@@ -468,6 +473,8 @@ def resolve_pretrained(path_or_id: str | Path, hub_dir: str | Path | None = None
     path = Path(path_or_id).expanduser()
     if path.is_dir():
         return path
+    if path.is_symlink():  # a `last` link to a missing checkpoint
+        raise dangling_link_error(path)
     ref = str(path_or_id)
     hub = local_hub_dir(hub_dir)
     if path.exists():

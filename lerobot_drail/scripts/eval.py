@@ -16,10 +16,8 @@ copy at `<run>/checkpoints/<step>/eval_info.json` for `lerobot-drail-push`.
 # No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
 # real annotation of the wrapped function's first argument.
 import datetime as dt
-import json
 import logging
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +25,7 @@ from typing import Any
 import numpy as np
 from lerobot.configs import parser
 
+from lerobot_drail.files import write_json_atomic
 from lerobot_drail.scripts._cli import cli_entry
 
 # MuJoCo's offscreen renderer reads this when the first renderer is created (videos).
@@ -100,19 +99,6 @@ def validate(cfg: EvalCommandConfig) -> None:
             raise ValueError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
     if cfg.n_videos < 0:
         raise ValueError(f"--n_videos must be >= 0, got {cfg.n_videos}")
-
-
-def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
-    """Writes `path` via a temp file in the same folder + rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def default_output_dir(task_name: str, policy_type: str) -> Path:
@@ -199,14 +185,14 @@ def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
     return info
 
 
+def _spread(returns: list[float]) -> str:
+    """Std (population), min and max of the episode returns."""
+    values = np.asarray(returns, dtype=np.float64)
+    return f"std {values.std():.1f}, min {values.min():.1f}, max {values.max():.1f}"
+
+
 main = cli_entry(evaluate)
 
 
 if __name__ == "__main__":
     main()
-
-
-def _spread(returns: list[float]) -> str:
-    """Std (population), min and max of the episode returns."""
-    values = np.asarray(returns, dtype=np.float64)
-    return f"std {values.std():.1f}, min {values.min():.1f}, max {values.max():.1f}"
