@@ -14,10 +14,12 @@ swapped with an atomic rename, so an interrupted write never leaves a corrupt `l
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shlex
 import shutil
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +31,19 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.random_utils import load_rng_state, save_rng_state
 from safetensors.torch import load_file, save_file
 
+from lerobot_drail import locks
+from lerobot_drail.files import (
+    CorruptFileError,
+    check_folder,
+    check_safetensors,
+    dangling_link_error,
+    read_json,
+    write_json_atomic,
+    write_text_atomic,
+)
+
+logger = logging.getLogger(__name__)
+
 PRETRAINED_MODEL = "pretrained_model"
 REWARD_MODEL = "reward_model"
 TRAINING_STATE = "training_state"
@@ -38,12 +53,6 @@ TRAINING_SUMMARY = "training_summary.json"
 
 def checkpoint_name(env_steps: int) -> str:
     return f"{env_steps:09d}"
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
 
 
 def save_policy(
@@ -70,10 +79,13 @@ def save_checkpoint(
     tensors: dict[str, torch.Tensor],
     state: dict[str, Any],
     dataset_stats: dict[str, Any] | None = None,
+    extra_json: dict[str, Any] | None = None,
 ) -> Path:
     """Write one checkpoint and point `last` at it; returns the checkpoint folder.
 
-    `dataset_stats` go to the policy's saved processors (see `save_policy`)."""
+    `dataset_stats` go to the policy's saved processors (see `save_policy`); `extra_json`
+    maps file names to data written as JSON into the checkpoint folder (the final
+    checkpoint's `eval_info.json`), so they appear with it, never after it."""
     root = run_dir / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
     name = checkpoint_name(env_steps)
@@ -84,13 +96,18 @@ def save_checkpoint(
         _write_checkpoint(
             tmp, policy, reward_model, train_config, summary, optimizers, tensors, state, dataset_stats
         )
+        for file_name, data in (extra_json or {}).items():
+            write_json_atomic(tmp / file_name, data)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     final = root / name
-    if final.exists():
-        shutil.rmtree(final)
+    old = root / f".old-{name}-{os.getpid()}"
+    if final.exists():  # set aside, not deleted, until the new one is in place
+        os.rename(final, old)
     os.replace(tmp, final)
+    if old.exists():
+        shutil.rmtree(old)
     link_tmp = root / f".last-{os.getpid()}"
     if link_tmp.is_symlink() or link_tmp.exists():
         link_tmp.unlink()
@@ -127,67 +144,229 @@ def _write_checkpoint(
     (training_state / "loop_state.json").write_text(json.dumps(state))
 
 
+def checkpoints_in(run_dir: Path) -> list[Path]:
+    """The run's complete checkpoints (`checkpoints/<env_steps:09d>`), oldest first."""
+    root = run_dir / "checkpoints"
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.iterdir() if p.name.isdigit() and p.is_dir() and not p.is_symlink())
+
+
 def last_checkpoint(run_dir: Path) -> Path | None:
+    """The checkpoint `checkpoints/last` points to; without a `last` link (a run killed
+    between renaming its first checkpoint into place and linking it) the newest complete one.
+    A `last` that points to a missing folder is a `CorruptFileError` that lists the others."""
     last = run_dir / "checkpoints" / "last"
-    return last.resolve() if last.exists() else None
+    if last.is_symlink() and not last.exists():
+        raise dangling_link_error(last)
+    if last.exists():
+        return last.resolve()
+    existing = checkpoints_in(run_dir)
+    return existing[-1] if existing else None
 
 
 def run_to_resume(run_dir: Path, resume: bool) -> Path | None:
-    """The checkpoint a run continues from (None for a new run); refuses to overwrite a run
-    folder unless resuming, and to resume a run that has no checkpoint."""
+    """The checkpoint a run continues from (None for a new run). Refuses to overwrite a run
+    folder unless resuming, and to resume a folder that does not exist; a folder without a
+    checkpoint yet (interrupted before its first one) starts afresh on `--resume=true`. Call
+    it under the run folder's lock (`lerobot_drail.locks.exclusive`)."""
     if not resume:
         if run_dir.exists():
             raise FileExistsError(
                 f"{run_dir} already exists; continue it with --resume=true or choose another --output_dir"
             )
         return None
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"--resume=true but {run_dir} has no checkpoint to resume from")
+    clean_checkpoint_leftovers(run_dir)
     checkpoint = last_checkpoint(run_dir)
     if checkpoint is None:
-        raise FileNotFoundError(f"--resume=true but {run_dir} has no checkpoint to resume from")
+        logger.warning(
+            "%s has no checkpoint yet (interrupted before the first one): starting it afresh", run_dir
+        )
     return checkpoint
 
 
-def resolve_init_checkpoint(path: Path) -> tuple[Path, Path | None]:
-    """The pretrained_model folder and, where present, the training_state folder of `path`,
-    a checkpoint folder or a pretrained_model folder (see `TrainConfig.init_from`)."""
-    path = path.resolve()
-    if (path / PRETRAINED_MODEL).is_dir():
-        path = path / PRETRAINED_MODEL
-    if not (path / "model.safetensors").is_file():
-        raise FileNotFoundError(f"init_from={path} is neither a checkpoint nor a pretrained_model folder")
-    training_state = path.parent / TRAINING_STATE if path.name == PRETRAINED_MODEL else None
-    return path, training_state if training_state is not None and training_state.is_dir() else None
+def clean_checkpoint_leftovers(run_dir: Path) -> None:
+    """Remove the half-written checkpoints (`.tmp-*`) and `last` links (`.last-*`) that a
+    killed run left behind, and put back a checkpoint set aside for its replacement
+    (`.old-<name>-*`) where the replacement never arrived; call under the run folder's lock."""
+    root = run_dir / "checkpoints"
+    for old in root.glob(".old-*"):
+        original = root / old.name.removeprefix(".old-").split("-")[0]
+        if not original.exists():
+            os.rename(old, original)
+            logger.warning("restored checkpoint %s, set aside by an interrupted save", original)
+    for leftover in [*root.glob(".tmp-*"), *root.glob(".last-*"), *root.glob(".old-*")]:
+        if leftover.is_dir() and not leftover.is_symlink():
+            shutil.rmtree(leftover)
+        else:
+            leftover.unlink()
+        logger.info("removed %s, left by an interrupted checkpoint write", leftover)
+
+
+def run_locked[T](run_dir: Path, body: Callable[[], T]) -> T:
+    """Run a trainer's `body` holding the lock of `run_dir` (one writer per run folder, see
+    `lerobot_drail.locks`); an interrupt (Ctrl-C) is re-raised with a one-line message that
+    says how to continue (`resume_hint`)."""
+    with locks.exclusive(run_dir, "run folder"):
+        try:
+            return body()
+        except KeyboardInterrupt:
+            raise KeyboardInterrupt(resume_hint(run_dir)) from None
+
+
+def resume_hint(run_dir: Path) -> str:
+    """What a user does after interrupting a training run: one line."""
+    if not run_dir.exists():
+        return f"nothing was written to {run_dir}; run the same command again"
+    try:
+        checkpoint = last_checkpoint(run_dir)
+    except CorruptFileError:
+        checkpoint = None
+    if checkpoint is None:
+        return f"{run_dir} has no checkpoint yet; run the same command with --resume=true to start it again"
+    return (
+        f"{run_dir} keeps its checkpoint {checkpoint.name}; run the same command with --resume=true "
+        "to continue from there"
+    )
+
+
+def check_resume_checkpoint(checkpoint: Path, optimizers: list[str], reward_model: bool) -> None:
+    """Every file a resume reads is present and readable (`CorruptFileError` otherwise),
+    checked before anything is loaded."""
+    required = [
+        f"{PRETRAINED_MODEL}/config.json",
+        f"{PRETRAINED_MODEL}/model.safetensors",
+        f"{PRETRAINED_MODEL}/{TRAIN_CONFIG}",
+        f"{TRAINING_STATE}/rng_state.safetensors",
+        f"{TRAINING_STATE}/loop_tensors.safetensors",
+        f"{TRAINING_STATE}/loop_state.json",
+        *(f"{TRAINING_STATE}/{name}" for name in optimizers),
+    ]
+    if reward_model:
+        required += [f"{REWARD_MODEL}/config.json", f"{REWARD_MODEL}/model.safetensors"]
+    check_folder(checkpoint, tuple(required))
+
+
+# Fields a resumed run may change: where and how it runs, how long, how often it saves and evaluates.
+RESUMABLE_CHANGES = (
+    "resume",
+    "output_dir",
+    "job_name",
+    "total_env_steps",
+    "epochs",
+    "save_every_env_steps",
+    "save_every_epochs",
+    "eval",
+    "eval_every_epochs",
+    "progress",
+    "compile",
+    "tensorboard",
+    "torch_threads",
+    "dataset.root",
+)
+
+
+def check_same_config(checkpoint: Path, train_config: Any) -> None:
+    """Refuse to resume `checkpoint` with a config that differs from the one it was trained with
+    (another task, method, architecture or hyperparameter), except for `RESUMABLE_CHANGES`.
+    Call it once the trainer has filled the config's derived fields (feature shapes)."""
+    path = checkpoint / PRETRAINED_MODEL / TRAIN_CONFIG
+    saved = _flatten(read_json(path))
+    ours = _flatten(json.loads(json.dumps(draccus.encode(train_config))))
+    differ = [
+        key
+        for key in sorted(set(saved) | set(ours))
+        if not any(key == f or key.startswith(f + ".") for f in RESUMABLE_CHANGES)
+        and saved.get(key, "<unset>") != ours.get(key, "<unset>")
+    ]
+    if differ:
+        shown = "; ".join(
+            f"{k}: {saved.get(k, '<unset>')} there, {ours.get(k, '<unset>')} here" for k in differ[:4]
+        )
+        more = f" (and {len(differ) - 4} more)" if len(differ) > 4 else ""
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained with another config ({path}): {shown}{more}; "
+            "resume it with the config it was trained with, or start a new run in another --output_dir"
+        )
+
+
+def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(data, dict):
+        return {prefix: data}
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        out.update(_flatten(value, name) if isinstance(value, dict) and value else {name: value})
+    return out
 
 
 def load_loop_tensors(training_state: Path) -> dict[str, torch.Tensor]:
     """The training loop's tensors saved in a `training_state` folder."""
-    return load_file(str(training_state / "loop_tensors.safetensors"))
+    path = training_state / "loop_tensors.safetensors"
+    check_safetensors(path)
+    return load_file(str(path))
 
 
 def load_training_state(
-    checkpoint: Path, optimizers: dict[str, torch.optim.Optimizer]
+    checkpoint: Path, optimizers: dict[str, torch.optim.Optimizer], keys: tuple[str, ...] = ()
 ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
-    """Restore optimizers and RNG in place; return the loop's tensors and JSON state."""
+    """Restore optimizers and RNG in place; return the loop's tensors and JSON state (which
+    must hold `keys`)."""
     training_state = checkpoint / TRAINING_STATE
-    load_optimizer_state(optimizers, training_state)
+    state_path = training_state / "loop_state.json"
+    state = read_json(state_path)
+    missing = [k for k in keys if not isinstance(state, dict) or k not in state]
+    if missing:
+        raise CorruptFileError(
+            f"{state_path} is not this trainer's loop state: it lacks {', '.join(missing)}"
+        )
+    try:
+        load_optimizer_state(optimizers, training_state)
+    except (ValueError, KeyError, RuntimeError) as e:
+        raise CorruptFileError(
+            f"the optimizer state in {training_state} does not fit this run's model: {' '.join(str(e).split())}"
+        ) from None
     load_rng_state(training_state)
-    tensors = load_loop_tensors(training_state)
-    state = json.loads((training_state / "loop_state.json").read_text())
-    return tensors, state
+    return load_loop_tensors(training_state), state
 
 
 class MetricsLog:
     """A run's append-only `metrics.jsonl`. When a run resumes at `resume_at` (a value of the
-    record field `key`), lines written after that checkpoint and the final evaluation (which
-    the resumed run repeats) are dropped first."""
+    record field `key`; 0 for a run restarted before its first checkpoint), lines written
+    after that checkpoint and the final evaluation (which the resumed run repeats) are dropped
+    first, in an atomic rewrite. An unterminated last line (an append cut short) is dropped
+    with a warning: it was written after the checkpoint. Any other line that is not a JSON
+    record is a `CorruptFileError`, raised before the file changes."""
 
     def __init__(self, path: Path, resume_at: int | None = None, key: str = "env_steps"):
         self.path = path
         if resume_at is not None and path.exists():
-            records = [(line, json.loads(line)) for line in path.read_text().splitlines()]
-            kept = [line for line, r in records if r[key] <= resume_at and not r.get("final")]
-            path.write_text("".join(line + "\n" for line in kept))
+            kept = [line for line, r in self.read(path, key) if r[key] <= resume_at and not r.get("final")]
+            write_text_atomic(path, "".join(line + "\n" for line in kept))
         self.file = open(path, "a")  # noqa: SIM115
+
+    @staticmethod
+    def read(path: Path, key: str = "env_steps") -> list[tuple[str, dict[str, Any]]]:
+        """The file's (line, record) pairs; see the class docstring for torn lines."""
+        text = path.read_text()
+        lines = text.split("\n")
+        records = []
+        for number, line in enumerate(lines, 1):
+            if not line.strip():
+                continue
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError as e:
+                if number == len(lines):  # no newline after it: an interrupted append
+                    logger.warning("%s: dropping its unterminated last line (an interrupted write)", path)
+                    continue
+                raise CorruptFileError(f"{path}: line {number} is not valid JSON ({e})") from None
+            if not isinstance(record, dict) or not isinstance(record.get(key), int):
+                raise CorruptFileError(f"{path}: line {number} is not a metrics record (no integer {key!r})")
+            records.append((line, record))
+        return records
 
     def write(self, record: dict[str, Any]) -> None:
         self.file.write(json.dumps(record) + "\n")
@@ -195,6 +374,19 @@ class MetricsLog:
 
     def close(self) -> None:
         self.file.close()
+
+
+# metrics.jsonl fields that measure the machine, not the run (they differ between identical runs).
+WALL_CLOCK_FIELDS = ("wall_time_s", "env_steps_per_s", "steps_per_s")
+
+
+def reproducible_metrics(path: Path, key: str = "env_steps") -> list[dict[str, Any]]:
+    """The records of a `metrics.jsonl` without their wall-clock fields (`WALL_CLOCK_FIELDS`
+    and the `time_*` phase timings): what an identical or exactly resumed run reproduces."""
+    return [
+        {k: v for k, v in record.items() if k not in WALL_CLOCK_FIELDS and not k.startswith("time_")}
+        for _, record in MetricsLog.read(path, key)
+    ]
 
 
 def summary_base(

@@ -11,28 +11,30 @@ import torch
 from factories import parse_train_config
 from safetensors.torch import load_file
 
+from lerobot_drail.checkpoint import reproducible_metrics
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.rl.adversarial import train
 
+# A tiny DRAIL run on Maze: 3 iterations of 8 envs x 32 steps, a checkpoint after each.
+TINY_ARGS = {
+    "dataset.repo_id": "test/maze_expert",
+    "total_env_steps": 3 * 8 * 32,
+    "ppo.n_envs": 8,
+    "ppo.n_steps": 32,
+    "ppo.n_minibatches": 4,
+    "ppo.n_epochs": 2,
+    "reward_model.hidden_dims": "[32,32]",
+    "reward_model.batch_size": 32,
+    "save_every_env_steps": 8 * 32,
+    "eval.n_episodes": 2,
+    "eval.n_envs": 2,
+    "eval.every_env_steps": 0,
+    "progress": "false",
+}
+
 
 def tiny_config(dataset, output_dir, **overrides) -> TrainConfig:
-    args = {
-        "dataset.root": str(dataset),
-        "dataset.repo_id": "test/maze_expert",
-        "output_dir": str(output_dir),
-        "total_env_steps": 3 * 8 * 32,
-        "ppo.n_envs": 8,
-        "ppo.n_steps": 32,
-        "ppo.n_minibatches": 4,
-        "ppo.n_epochs": 2,
-        "reward_model.hidden_dims": "[32,32]",
-        "reward_model.batch_size": 32,
-        "save_every_env_steps": 8 * 32,
-        "eval.n_episodes": 2,
-        "eval.n_envs": 2,
-        "eval.every_env_steps": 0,
-        "progress": "false",
-    }
+    args = {**TINY_ARGS, "dataset.root": str(dataset), "output_dir": str(output_dir)}
     return parse_train_config("configs/maze/drail.yaml", args | overrides)
 
 
@@ -72,15 +74,20 @@ def test_training_writes_lerobot_run_folder(maze_dataset, tmp_path):
     assert not list(ckpts.glob(".tmp-*"))
 
 
+# 8 envs x 256 steps: the first Maze episodes end (400-step horizon) in the second iteration,
+# so the resumed third iteration's train_* metrics depend on the window saved with checkpoint 2.
+LONG_ITERATIONS = {"ppo.n_steps": 256, "total_env_steps": 3 * 8 * 256, "save_every_env_steps": 8 * 256}
+
+
 def test_resume_continues_exactly(maze_dataset, tmp_path):
-    full = train(tiny_config(maze_dataset, tmp_path / "full"))
+    full = train(tiny_config(maze_dataset, tmp_path / "full", **LONG_ITERATIONS))
     # Simulate an interruption after the second iteration: keep only the first two checkpoints.
     interrupted = tmp_path / "interrupted"
     shutil.copytree(tmp_path / "full", interrupted, symlinks=True)
-    shutil.rmtree(interrupted / "checkpoints" / "000000768")
+    shutil.rmtree(interrupted / "checkpoints" / "000006144")
     (interrupted / "checkpoints" / "last").unlink()
-    (interrupted / "checkpoints" / "last").symlink_to("000000512")
-    resumed = train(tiny_config(maze_dataset, interrupted, resume="true"))
+    (interrupted / "checkpoints" / "last").symlink_to("000004096")
+    resumed = train(tiny_config(maze_dataset, interrupted, resume="true", **LONG_ITERATIONS))
     a, b = policy_weights(full.checkpoint), policy_weights(resumed.checkpoint)
     assert a.keys() == b.keys()
     for key in a:
@@ -88,8 +95,11 @@ def test_resume_continues_exactly(maze_dataset, tmp_path):
     ra = load_file(str(full.checkpoint / "reward_model" / "model.safetensors"))
     rb = load_file(str(resumed.checkpoint / "reward_model" / "model.safetensors"))
     assert all(torch.equal(ra[k], rb[k]) for k in ra)
-    lines = (interrupted / "metrics.jsonl").read_text().splitlines()
-    assert [json.loads(line)["env_steps"] for line in lines] == [256, 512, 768, 768]
+    # The record too: every metric but the wall-clock ones, the train_* window included.
+    expected = reproducible_metrics(tmp_path / "full" / "metrics.jsonl")
+    assert [m["env_steps"] for m in expected] == [2048, 4096, 6144, 6144]
+    assert expected[1]["train_episode_length"] is not None  # the window is not empty at the resume point
+    assert reproducible_metrics(interrupted / "metrics.jsonl") == expected
 
 
 def test_failed_checkpoint_write_keeps_last(maze_dataset, tmp_path, monkeypatch):

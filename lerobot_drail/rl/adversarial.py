@@ -18,7 +18,6 @@ model, steps 2-3 become `env_rewards` (the env reward, scaled by the return std)
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass
@@ -219,12 +218,23 @@ def _init_from_checkpoint(cfg: TrainConfig, policy: PPOPolicy, env_return_normal
 
 def train(cfg: TrainConfig) -> TrainResult:
     """Train a PPO policy against an adversarial reward model, or on the env reward when
-    `cfg.reward_model` is None; returns the final checkpoint."""
+    `cfg.reward_model` is None; returns the final checkpoint. The run folder is locked for the
+    whole run (see `checkpoint.run_locked`)."""
     cfg.resolve_paths()
+    return ckpt.run_locked(Path(cfg.output_dir), lambda: _train(cfg))
+
+
+def _train(cfg: TrainConfig) -> TrainResult:
     task = get_task(cfg.task)
     task.check_options(cfg.env_options)
     run_dir = Path(cfg.output_dir)
     resume_from = ckpt.run_to_resume(run_dir, cfg.resume)
+    if resume_from is not None:
+        ckpt.check_resume_checkpoint(
+            resume_from,
+            ["policy"] if cfg.reward_model is None else ["policy", "reward_model"],
+            reward_model=cfg.reward_model is not None,
+        )
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
 
@@ -247,12 +257,16 @@ def train(cfg: TrainConfig) -> TrainResult:
     running_return = torch.zeros(hp.n_envs)
     start_iteration, wall_offset, last_eval = 0, 0.0, None
 
+    recent: list[dict[str, float]] = []  # the window of recent episodes behind the train_* metrics
     if resume_from is not None:
+        ckpt.check_same_config(resume_from, cfg)
         policy.load_state_dict(PPOPolicy.from_pretrained(resume_from / ckpt.PRETRAINED_MODEL).state_dict())
         if reward_model is not None:
             reward_state = type(reward_model).from_pretrained(resume_from / ckpt.REWARD_MODEL).state_dict()
             reward_model.load_state_dict(reward_state)
-        tensors, state = ckpt.load_training_state(resume_from, optimizers)
+        tensors, state = ckpt.load_training_state(
+            resume_from, optimizers, keys=("iteration", "wall_time_s", "collector")
+        )
         running_return.copy_(tensors["running_return"])
         if reward_model is None:
             env_return_normalizer.load_state_dict(_env_return_state(tensors))
@@ -262,12 +276,18 @@ def train(cfg: TrainConfig) -> TrainResult:
             state["wall_time_s"],
             state.get("last_eval"),
         )
+        if "recent_episodes" in state:
+            recent = state["recent_episodes"]
+        else:  # written before the window was saved: the train_* metrics restart their window
+            logger.warning(
+                "%s holds no window of recent episodes; train_* metrics start a new one", resume_from
+            )
         logger.info("resuming %s from %s (iteration %d)", run_dir, resume_from.name, start_iteration)
     elif cfg.init_from is not None:
         _init_from_checkpoint(cfg, policy, env_return_normalizer)
     run_dir.mkdir(parents=True, exist_ok=True)
     metrics = ckpt.MetricsLog(
-        run_dir / "metrics.jsonl", start_iteration * steps_per_iteration if resume_from else None
+        run_dir / "metrics.jsonl", start_iteration * steps_per_iteration if cfg.resume else None
     )
     writer = _tensorboard_writer(run_dir) if cfg.tensorboard else None
 
@@ -275,7 +295,7 @@ def train(cfg: TrainConfig) -> TrainResult:
         cfg, task.name, expert.n_episodes if expert else None, len(expert) if expert else None
     )
 
-    def save(iteration: int, wall: float) -> Path:
+    def save(iteration: int, wall: float, eval_info: dict[str, Any] | None = None) -> Path:
         env_steps = iteration * steps_per_iteration
         summary = {
             **summary_base,
@@ -289,6 +309,7 @@ def train(cfg: TrainConfig) -> TrainResult:
             "wall_time_s": wall,
             "collector": collector.state_dict(),
             "last_eval": last_eval,
+            "recent_episodes": recent,
         }
         return ckpt.save_checkpoint(
             run_dir,
@@ -303,6 +324,7 @@ def train(cfg: TrainConfig) -> TrainResult:
                 **{f"env_return.{k}": v for k, v in env_return_normalizer.state_dict().items()},
             },
             state,
+            extra_json=None if eval_info is None else {"eval_info.json": eval_info},
         )
 
     start = time.perf_counter() - wall_offset
@@ -315,7 +337,6 @@ def train(cfg: TrainConfig) -> TrainResult:
         dynamic_ncols=True,
         desc=f"{task.name}/{cfg.method}",
     )
-    recent: list[dict[str, float]] = []
     checkpoint_path = resume_from
     save_every = max(1, cfg.save_every_env_steps // steps_per_iteration)
     eval_every = cfg.eval.every_env_steps // steps_per_iteration if cfg.eval.every_env_steps > 0 else 0
@@ -392,8 +413,7 @@ def train(cfg: TrainConfig) -> TrainResult:
                 **{f"eval_{k}": v for k, v in last_eval.items() if k != "env_steps"},
             }
         )
-        checkpoint_path = save(n_iterations, time.perf_counter() - start)
-        (checkpoint_path / "eval_info.json").write_text(json.dumps(final_eval, indent=2))
+        checkpoint_path = save(n_iterations, time.perf_counter() - start, final_eval)
     finally:
         bar.close()
         metrics.close()

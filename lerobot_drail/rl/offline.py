@@ -14,7 +14,6 @@ checkpoints named by optimizer step; `--resume=true` continues from the last che
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import time
@@ -97,14 +96,21 @@ def build_optimizer(policy: PreTrainedPolicy, flush_denormals: bool = True) -> t
 
 
 def train_offline(cfg: TrainConfig) -> TrainResult:
-    """Train a bc / diffusion_mlp policy on the expert dataset; returns the final checkpoint."""
+    """Train a bc / diffusion_mlp policy on the expert dataset; returns the final checkpoint.
+    The run folder is locked for the whole run (see `checkpoint.run_locked`)."""
     cfg.resolve_paths()
+    return ckpt.run_locked(Path(cfg.output_dir), lambda: _train_offline(cfg))
+
+
+def _train_offline(cfg: TrainConfig) -> TrainResult:
     if cfg.epochs is None:
         raise ValueError(f"offline training of {cfg.policy.type!r} needs --epochs (passes over the dataset)")
     task = get_task(cfg.task)
     task.check_options(cfg.env_options)
     run_dir = Path(cfg.output_dir)
     resume_from = ckpt.run_to_resume(run_dir, cfg.resume)
+    if resume_from is not None:
+        ckpt.check_resume_checkpoint(resume_from, ["policy"], reward_model=False)
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
 
@@ -142,20 +148,21 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
     start_epoch, wall_offset, last_eval = 0, 0.0, None
 
     if resume_from is not None:
+        ckpt.check_same_config(resume_from, cfg)
         policy.load_state_dict(type(policy).from_pretrained(resume_from / ckpt.PRETRAINED_MODEL).state_dict())
-        _, state = ckpt.load_training_state(resume_from, optimizers)
+        _, state = ckpt.load_training_state(resume_from, optimizers, keys=("epoch", "wall_time_s"))
         start_epoch, wall_offset, last_eval = state["epoch"], state["wall_time_s"], state.get("last_eval")
         logger.info("resuming %s from %s (epoch %d)", run_dir, resume_from.name, start_epoch)
     run_dir.mkdir(parents=True, exist_ok=True)
     metrics = ckpt.MetricsLog(
         run_dir / "metrics.jsonl",
-        start_epoch * steps_per_epoch if resume_from is not None else None,
+        start_epoch * steps_per_epoch if cfg.resume else None,
         key="step",
     )
 
     summary_base = ckpt.summary_base(cfg, task.name, expert.n_episodes, n)
 
-    def save(epoch: int, wall: float) -> Path:
+    def save(epoch: int, wall: float, eval_info: dict[str, Any] | None = None) -> Path:
         step = epoch * steps_per_epoch
         summary = {
             **summary_base,
@@ -167,7 +174,17 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
         }
         state = {"epoch": epoch, "step": step, "wall_time_s": wall, "last_eval": last_eval}
         return ckpt.save_checkpoint(
-            run_dir, step, policy, None, cfg, summary, optimizers, {}, state, dataset_stats=stats
+            run_dir,
+            step,
+            policy,
+            None,
+            cfg,
+            summary,
+            optimizers,
+            {},
+            state,
+            dataset_stats=stats,
+            extra_json=None if eval_info is None else {"eval_info.json": eval_info},
         )
 
     start = time.perf_counter() - wall_offset
@@ -247,8 +264,7 @@ def train_offline(cfg: TrainConfig) -> TrainResult:
                 **{f"eval_{k}": v for k, v in last_eval.items() if k != "step"},
             }
         )
-        checkpoint_path = save(cfg.epochs, time.perf_counter() - start)
-        (checkpoint_path / "eval_info.json").write_text(json.dumps(final_eval, indent=2))
+        checkpoint_path = save(cfg.epochs, time.perf_counter() - start, final_eval)
     finally:
         bar.close()
         metrics.close()

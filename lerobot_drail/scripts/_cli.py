@@ -2,7 +2,9 @@
 
 `cli_entry` turns a `@parser.wrap()`-decorated function into a console-script `main` that
 prints expected failures as one `error: ...` line on stderr (no traceback) and exits non-zero:
-2 for bad input (config values, paths, parse errors), 1 for a `CommandError`.
+2 for bad input (config values, paths, parse errors, corrupt files, an output another process is
+writing), 1 for a `CommandError`. An interrupt (Ctrl-C) prints one `interrupted: ...` line (what
+the command says about continuing) and exits 130, as shells do for SIGINT.
 """
 
 from __future__ import annotations
@@ -16,7 +18,10 @@ from typing import Any
 
 from draccus.utils import DecodingError, DraccusException, ParsingError
 
+from lerobot_drail.locks import BusyError
+
 USAGE_EXIT_CODE = 2
+INTERRUPT_EXIT_CODE = 130
 
 
 class CommandError(Exception):
@@ -27,8 +32,9 @@ class CommandError(Exception):
 
 # Errors that mean "the input was wrong": config values, paths, unknown names, parse errors.
 INPUT_ERRORS: tuple[type[BaseException], ...] = (
-    ValueError,  # includes UnknownTaskError, DatasetError
+    ValueError,  # includes UnknownTaskError, DatasetError, CorruptFileError
     FileExistsError,
+    BusyError,
     FileNotFoundError,
     NotADirectoryError,
     KeyError,  # e.g. draccus' unknown `--x.type=` choice
@@ -92,6 +98,9 @@ def run_cli(fn: Callable[..., Any], argv: Sequence[str] | None = None, prog: str
     argparse.ArgumentParser.error = _one_line_parse_error  # type: ignore[method-assign]
     try:
         fn()
+    except KeyboardInterrupt as e:
+        print(f"interrupted{': ' + error_message(e) if e.args else ''}", file=sys.stderr)
+        raise SystemExit(INTERRUPT_EXIT_CODE) from None
     except CommandError as e:
         fail(error_message(e), e.exit_code)
     except INPUT_ERRORS as e:

@@ -1,0 +1,342 @@
+"""Faults the commands must survive: kill -9 and Ctrl-C of real training processes, a second
+writer, corrupt or foreign artefacts (one `error:` line, exit 2, nothing changed on disk)."""
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+from test_train import TINY_ARGS, tiny_config
+
+from lerobot_drail import locks
+from lerobot_drail.checkpoint import reproducible_metrics
+from lerobot_drail.locks import BusyError
+from lerobot_drail.rl.adversarial import train
+from lerobot_drail.scripts import eval as eval_cmd
+from lerobot_drail.scripts import train as train_cmd
+
+REPO = Path(__file__).resolve().parents[1]
+# Five iterations of 8 envs x 256 steps, a checkpoint after each: Maze episodes (horizon 400)
+# end in iterations 2 and 4, so the window of recent episodes matters after a resume at 2.
+KILL_RUN = {"ppo.n_steps": 256, "total_env_steps": 5 * 8 * 256, "save_every_env_steps": 8 * 256}
+
+
+def cli_args(cfg_overrides: dict, dataset: Path, out: Path) -> list[str]:
+    """The `lerobot-drail-train` arguments of `tiny_config(dataset, out, **cfg_overrides)`."""
+    args = {**TINY_ARGS, "dataset.root": str(dataset), "output_dir": str(out), **cfg_overrides}
+    return ["--config_path=configs/maze/drail.yaml", *(f"--{k}={v}" for k, v in args.items())]
+
+
+def start_training(args: list[str], log: Path) -> subprocess.Popen:
+    """`lerobot-drail-train` in a real child process that runs this worktree's code."""
+    env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    with open(log, "w") as f:
+        return subprocess.Popen(
+            [sys.executable, "-m", "lerobot_drail.scripts.train", *args],
+            cwd=REPO,
+            env=env,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+        )
+
+
+def wait_for(condition, proc: subprocess.Popen, log: Path, timeout: float = 240.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert proc.poll() is None, f"training exited early ({proc.returncode}):\n{log.read_text()[-3000:]}"
+        assert time.monotonic() < deadline, f"timed out:\n{log.read_text()[-3000:]}"
+        time.sleep(0.005)
+
+
+def last_steps(run: Path) -> int:
+    last = run / "checkpoints" / "last"
+    return int(last.resolve().name) if last.exists() else 0
+
+
+def test_child_processes_run_this_worktree():
+    out = subprocess.run(
+        [sys.executable, "-c", "import importlib.util; print(importlib.util.find_spec('lerobot_drail').origin)"],
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert Path(out.stdout.strip()).resolve().is_relative_to(REPO)
+
+
+def test_kill9_resume_matches_uninterrupted_run_and_stale_lock_does_not_block(maze_dataset, tmp_path):
+    full = train(tiny_config(maze_dataset, tmp_path / "full", **KILL_RUN))
+
+    run, log = tmp_path / "killed", tmp_path / "killed.log"
+    proc = start_training(cli_args(KILL_RUN, maze_dataset, run), log)
+    try:
+        wait_for(lambda: last_steps(run) >= 2 * 8 * 256, proc, log)
+        # While it runs, a second writer is refused at once, fresh or resuming.
+        for resume in ("false", "true"):
+            with pytest.raises(BusyError, match=f"being written by another process \\(pid {proc.pid}\\)"):
+                train(tiny_config(maze_dataset, run, resume=resume, **KILL_RUN))
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert not any('"final": true' in line for line in (run / "metrics.jsonl").read_text().splitlines())
+    assert locks.lock_path(run).exists()  # stale: its holder was killed, its flock went with it
+
+    resumed = train(tiny_config(maze_dataset, run, resume="true", **KILL_RUN))
+    a, b = full.checkpoint, resumed.checkpoint
+    for part in ("pretrained_model", "reward_model"):
+        wa, wb = load_file(str(a / part / "model.safetensors")), load_file(str(b / part / "model.safetensors"))
+        assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa), part
+    expected = reproducible_metrics(tmp_path / "full" / "metrics.jsonl")
+    assert [m["env_steps"] for m in expected] == [2048, 4096, 6144, 8192, 10240, 10240]
+    assert reproducible_metrics(run / "metrics.jsonl") == expected
+    assert not locks.lock_path(run).exists()  # released (and removed) on a clean exit
+    assert not list((run / "checkpoints").glob(".*"))
+
+
+def test_ctrl_c_before_first_checkpoint_says_how_to_continue_and_resume_restarts(maze_dataset, tmp_path):
+    run, log = tmp_path / "run", tmp_path / "run.log"
+    steps = 10 * 8 * 32
+    overrides = {"total_env_steps": steps, "save_every_env_steps": 10 * steps}  # only the final checkpoint
+    proc = start_training(cli_args(overrides, maze_dataset, run), log)
+    try:
+        wait_for(lambda: (run / "metrics.jsonl").exists(), proc, log)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=120)
+    finally:
+        proc.kill()
+    stderr = [line for line in log.read_text().splitlines() if line.startswith(("interrupted", "error"))]
+    assert proc.returncode == 130, log.read_text()[-3000:]
+    assert stderr == [
+        f"interrupted: {run} has no checkpoint yet; run the same command with --resume=true to start it again"
+    ]
+    assert "Traceback" not in log.read_text()
+    assert not (run / "checkpoints").exists()
+
+    train(tiny_config(maze_dataset, run, resume="true", **overrides))
+    steps_logged = [m["env_steps"] for m in reproducible_metrics(run / "metrics.jsonl")]
+    assert steps_logged == [*range(256, steps + 1, 256), steps]  # the interrupted lines are gone
+
+
+def test_final_checkpoint_appears_with_its_eval_info(maze_dataset, tmp_path, monkeypatch):
+    from lerobot_drail import checkpoint as ckpt
+
+    original = ckpt.save_checkpoint
+    seen = {}
+
+    def save_then_die(run_dir, env_steps, *args, **kwargs):
+        final = original(run_dir, env_steps, *args, **kwargs)
+        seen[env_steps] = (final / "eval_info.json").exists()
+        if env_steps == 768:
+            raise KeyboardInterrupt  # killed right after the final checkpoint was renamed into place
+        return final
+
+    monkeypatch.setattr(ckpt, "save_checkpoint", save_then_die)
+    with pytest.raises(KeyboardInterrupt, match="keeps its checkpoint 000000768"):
+        train(tiny_config(maze_dataset, tmp_path / "run"))
+    assert seen == {256: False, 512: False, 768: True}
+    info = json.loads((tmp_path / "run" / "checkpoints" / "last" / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2
+
+
+def test_metrics_rewrite_on_resume_is_atomic(maze_dataset, tmp_path, monkeypatch):
+    run = tmp_path / "run"
+    train(tiny_config(maze_dataset, run))
+    (run / "checkpoints" / "last").unlink()
+    (run / "checkpoints" / "last").symlink_to("000000512")
+    before = (run / "metrics.jsonl").read_bytes()
+    original = Path.write_text
+
+    def disk_full(self, text, *args, **kwargs):
+        original(self, text[: len(text) // 2], *args, **kwargs)
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        train(tiny_config(maze_dataset, run, resume="true"))
+    assert (run / "metrics.jsonl").read_bytes() == before
+    assert not [p.name for p in run.iterdir() if p.name.startswith(".metrics")]
+
+
+def test_torn_last_metrics_line_is_dropped_on_resume(maze_dataset, tmp_path):
+    run = tmp_path / "run"
+    train(tiny_config(maze_dataset, run))
+    (run / "checkpoints" / "last").unlink()
+    (run / "checkpoints" / "last").symlink_to("000000512")
+    with open(run / "metrics.jsonl", "a") as f:
+        f.write('{"env_steps": 1024, "iteration": 4, "rew')  # an append cut short
+    train(tiny_config(maze_dataset, run, resume="true"))
+    assert [m["env_steps"] for m in reproducible_metrics(run / "metrics.jsonl")] == [256, 512, 768, 768]
+
+
+# --- corrupt and foreign artefacts -------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def base_run(maze_dataset, tmp_path_factory) -> Path:
+    """A finished tiny run whose `last` points back at its second checkpoint (000000512)."""
+    run = tmp_path_factory.mktemp("corrupt") / "run"
+    train(tiny_config(maze_dataset, run))
+    (run / "checkpoints" / "last").unlink()
+    (run / "checkpoints" / "last").symlink_to("000000512")
+    return run
+
+
+def truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+CK = "checkpoints/000000512"
+CORRUPTIONS = {
+    # name: (what to do to the run folder, the file the error must name, a phrase it must contain)
+    "empty policy weights": (
+        lambda r: (r / CK / "pretrained_model/model.safetensors").write_bytes(b""),
+        f"{CK}/pretrained_model/model.safetensors",
+        "is empty",
+    ),
+    "truncated policy weights": (
+        lambda r: truncate(r / CK / "pretrained_model/model.safetensors"),
+        f"{CK}/pretrained_model/model.safetensors",
+        "is truncated",
+    ),
+    "truncated reward weights": (
+        lambda r: truncate(r / CK / "reward_model/model.safetensors"),
+        f"{CK}/reward_model/model.safetensors",
+        "is truncated",
+    ),
+    "truncated optimizer state": (
+        lambda r: truncate(r / CK / "training_state/policy/optimizer_state.safetensors"),
+        f"{CK}/training_state/policy/optimizer_state.safetensors",
+        "is truncated",
+    ),
+    "truncated rng state": (
+        lambda r: truncate(r / CK / "training_state/rng_state.safetensors"),
+        f"{CK}/training_state/rng_state.safetensors",
+        "is truncated",
+    ),
+    "invalid config.json": (
+        lambda r: (r / CK / "pretrained_model/config.json").write_text('{"type": "ppo",'),
+        f"{CK}/pretrained_model/config.json",
+        "is not valid JSON",
+    ),
+    "invalid train_config.json": (
+        lambda r: (r / CK / "pretrained_model/train_config.json").write_text("{bad"),
+        f"{CK}/pretrained_model/train_config.json",
+        "is not valid JSON",
+    ),
+    "invalid training_summary.json": (
+        lambda r: (r / CK / "pretrained_model/training_summary.json").write_text(""),
+        f"{CK}/pretrained_model/training_summary.json",
+        "is empty",
+    ),
+    "invalid processor json": (
+        lambda r: (r / CK / "pretrained_model/policy_preprocessor.json").write_text("[1, 2"),
+        f"{CK}/pretrained_model/policy_preprocessor.json",
+        "is not valid JSON",
+    ),
+    "invalid reward config": (
+        lambda r: (r / CK / "reward_model/config.json").write_text("nope"),
+        f"{CK}/reward_model/config.json",
+        "is not valid JSON",
+    ),
+    "invalid loop state": (
+        lambda r: (r / CK / "training_state/loop_state.json").write_text('{"iteration": 2'),
+        f"{CK}/training_state/loop_state.json",
+        "is not valid JSON",
+    ),
+    "foreign loop state": (
+        lambda r: (r / CK / "training_state/loop_state.json").write_text('{"epoch": 2}'),
+        f"{CK}/training_state/loop_state.json",
+        "lacks iteration",
+    ),
+    "invalid metrics line": (
+        lambda r: (r / "metrics.jsonl").write_text("{oops}\n" + (r / "metrics.jsonl").read_text()),
+        "metrics.jsonl: line 1",
+        "is not valid JSON",
+    ),
+    "last points to a missing folder": (
+        lambda r: shutil.rmtree(r / CK),
+        "checkpoints/last points to 000000512, which does not exist",
+        "checkpoints in",
+    ),
+    "checkpoint of another task": (
+        lambda r: _edit_train_config(r, lambda c: c.update(task="sine")),
+        f"{CK}/pretrained_model/train_config.json",
+        "task: sine there, maze here",
+    ),
+    "checkpoint of another config": (
+        lambda r: _edit_train_config(r, lambda c: c["reward_model"].update(hidden_dims=[64, 64])),
+        f"{CK}/pretrained_model/train_config.json",
+        "reward_model.hidden_dims: [64, 64] there, [32, 32] here",
+    ),
+}
+EVAL_TOO = {
+    "empty policy weights",
+    "truncated policy weights",
+    "invalid config.json",
+    "invalid train_config.json",
+    "invalid training_summary.json",
+    "invalid processor json",
+    "last points to a missing folder",
+}
+
+
+def _edit_train_config(run: Path, edit) -> None:
+    path = run / CK / "pretrained_model" / "train_config.json"
+    config = json.loads(path.read_text())
+    edit(config)
+    path.write_text(json.dumps(config))
+
+
+def snapshot(folder: Path) -> dict[str, str]:
+    """Every path under `folder` with its content hash (link targets for links)."""
+    out = {}
+    for path in sorted(folder.rglob("*")):
+        rel = str(path.relative_to(folder))
+        if path.is_symlink():
+            out[rel] = "-> " + os.readlink(path)
+        elif path.is_file():
+            out[rel] = hashlib.sha256(path.read_bytes()).hexdigest()
+        else:
+            out[rel] = "dir"
+    return out
+
+
+def expect_one_error(main, argv: list[str], capsys) -> str:
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("error:")]
+    assert exc.value.code == 2, err
+    assert len(errors) == 1 and "Traceback" not in err, err
+    return errors[0]
+
+
+@pytest.mark.parametrize("case", list(CORRUPTIONS))
+def test_corrupt_or_foreign_artefact_is_one_clean_error(case, base_run, maze_dataset, tmp_path, capsys):
+    corrupt, names, phrase = CORRUPTIONS[case]
+    run = tmp_path / "run"
+    shutil.copytree(base_run, run, symlinks=True)
+    corrupt(run)
+    before = snapshot(tmp_path)
+
+    line = expect_one_error(train_cmd.main, [*cli_args({}, maze_dataset, run), "--resume=true"], capsys)
+    assert names in line and phrase in line, line
+    if case in EVAL_TOO:
+        policy = run / ("checkpoints/last" if "last" in case else CK)
+        out = tmp_path / "eval_out"
+        line = expect_one_error(
+            eval_cmd.main, [f"--policy.path={policy}", "--n_episodes=1", f"--output_dir={out}"], capsys
+        )
+        assert names in line and phrase in line, line
+    assert snapshot(tmp_path) == before
