@@ -20,8 +20,10 @@ else
 fi
 
 echo "== 2/4 training DRAIL on Maze for $STEPS env steps: $RUN"
+# An existing run folder is continued: from its last checkpoint, or from the start when it was
+# interrupted before its first one (lerobot-drail-train --resume=true handles both).
 resume=false
-[ -e "$RUN/checkpoints/last" ] && resume=true
+[ -d "$RUN" ] && resume=true
 $BIN/lerobot-drail-train --config_path=configs/maze/drail.yaml --dataset.root="$DATASET" \
   --dataset.repo_id=lerobot_drail/maze_expert --total_env_steps="$STEPS" \
   --eval.every_env_steps=400000 --save_every_env_steps=400000 --compile=true --output_dir="$RUN" --resume=$resume
