@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from lerobot_drail import locks
 from lerobot_drail.files import dangling_link_error, read_json
 
 HUB_ENV_VAR = "LEROBOT_DRAIL_HUB"
@@ -35,6 +36,9 @@ EVAL_INFO = "eval_info.json"
 SUMMARY_FILE = "training_summary.json"
 TRAIN_CONFIG_FILE = "train_config.json"
 _REPO_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*/[A-Za-z0-9][A-Za-z0-9_.-]*$")
+# Owners that name a hub's own namespaces: on the local hub `datasets/x` would be the folder of
+# every dataset repo of owner x, on the Hugging Face Hub these prefixes select a repo type.
+RESERVED_OWNERS = ("datasets", "models", "spaces")
 
 
 class HubError(Exception):
@@ -140,9 +144,17 @@ def local_hub_dir(hub_dir: str | Path | None = None) -> Path:
 
 
 def validate_repo_id(repo_id: str) -> str:
+    """`repo_id` if it is a `user/name` that resolves to its own folder and nothing else."""
     if not _REPO_ID.match(repo_id) or ".." in repo_id:
         raise ValueError(
             f"invalid repo id {repo_id!r}: expected 'user/name' (letters, digits, '-', '_', '.')"
+        )
+    owner = repo_id.split("/")[0]
+    if owner.lower() in RESERVED_OWNERS:
+        raise ValueError(
+            f"invalid repo id {repo_id!r}: {owner!r} is one of the hub's own namespaces "
+            f"({', '.join(RESERVED_OWNERS)}; the local hub keeps dataset repos under <hub>/{DATASETS_DIR}/), "
+            "not an owner; choose another"
         )
     return repo_id
 
@@ -194,6 +206,11 @@ def _hf_session(what: str) -> Iterator[Any]:
         raise HubUnreachableError(f"cannot reach the Hugging Face Hub: {_one_line(e)}; {hint}") from e
     except HfHubHTTPError as e:
         raise HubError(f"the Hugging Face Hub refused the upload of {what}: {_one_line(e)}") from e
+
+
+def _hf_lock(repo_id: str, kind: str, hub_dir: str | Path | None) -> contextlib.AbstractContextManager:
+    """One publisher per Hugging Face Hub repo on this machine (a lock in the local hub folder)."""
+    return locks.exclusive(local_hub_dir(hub_dir) / ".hf" / kind / repo_id, f"Hugging Face Hub {kind} repo")
 
 
 def _upload_to_hf(folder: Path, repo_id: str, private: bool, message: str) -> str:
@@ -398,8 +415,33 @@ def _check_eval_matches(summary: dict[str, Any], eval_info: dict[str, Any] | Non
         )
 
 
-def _publish_folder(target: Path, fill: Callable[[Path], None]) -> None:
-    """Replace `target` atomically by a folder that `fill` writes (nothing changes on failure)."""
+def _publish_folder(target: Path, fill: Callable[[Path], None], kind: str) -> None:
+    """Replace `target`, a `kind` ("model" or "dataset") repo folder, atomically by a folder
+    that `fill` writes: nothing changes on failure, and the old repo stays in place until the
+    new one is complete. One publisher per repo (`lerobot_drail.locks`); what an interrupted
+    publication left next to it is cleaned up (or put back) first."""
+    with locks.exclusive(target, f"{kind} repo"):
+        locks.clean_leftovers(target)
+        _check_replaceable(target, kind)
+        _fill_and_replace(target, fill)
+
+
+def _check_replaceable(target: Path, kind: str) -> None:
+    """Refuse to replace anything but an empty folder or a published repo of the same kind."""
+    if not target.exists() and not target.is_symlink():
+        return
+    marker = "config.json" if kind == "model" else "meta/info.json"
+    if (
+        target.is_symlink()
+        or not target.is_dir()
+        or (any(target.iterdir()) and not (target / marker).is_file())
+    ):
+        raise FileExistsError(
+            f"{target} exists and is not a published {kind} repo (no {marker}); refusing to replace it"
+        )
+
+
+def _fill_and_replace(target: Path, fill: Callable[[Path], None]) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
     umask = os.umask(0)
@@ -453,7 +495,7 @@ def publish_checkpoint(
     if hub == "local":
         target = local_repo_dir(repo_id, hub_dir)
         card = render_model_card(repo_id, summary, eval_info, load_ref=repo_id, local_folder=target)
-        _publish_folder(target, lambda staging: _stage_repo(ckpt, staging, eval_info, card))
+        _publish_folder(target, lambda staging: _stage_repo(ckpt, staging, eval_info, card), "model")
         return str(target)
 
     card = render_model_card(repo_id, summary, eval_info)
@@ -464,7 +506,8 @@ def publish_checkpoint(
         message = f"Upload {summary.get('method', 'policy')} checkpoint" + (
             f" at {steps} env steps" if steps else ""
         )
-        return _upload_to_hf(staging, repo_id, private, message)
+        with _hf_lock(repo_id, "model", hub_dir):
+            return _upload_to_hf(staging, repo_id, private, message)
 
 
 def resolve_pretrained(path_or_id: str | Path, hub_dir: str | Path | None = None) -> Path:
@@ -574,9 +617,10 @@ def publish_dataset(
             _copy_tree_files(root, staging)
             (staging / "README.md").write_text(card)
 
-        _publish_folder(target, fill)
+        _publish_folder(target, fill, "dataset")
         return str(target)
-    return _push_dataset_to_hf(root, repo_id, card, private)
+    with _hf_lock(repo_id, "dataset", hub_dir):
+        return _push_dataset_to_hf(root, repo_id, card, private)
 
 
 def _push_dataset_to_hf(root: Path, repo_id: str, card: str, private: bool) -> str:

@@ -63,7 +63,11 @@ def last_steps(run: Path) -> int:
 
 def test_child_processes_run_this_worktree():
     out = subprocess.run(
-        [sys.executable, "-c", "import importlib.util; print(importlib.util.find_spec('lerobot_drail').origin)"],
+        [
+            sys.executable,
+            "-c",
+            "import importlib.util; print(importlib.util.find_spec('lerobot_drail').origin)",
+        ],
         cwd=REPO,
         env={**os.environ, "PYTHONPATH": str(REPO)},
         capture_output=True,
@@ -94,7 +98,10 @@ def test_kill9_resume_matches_uninterrupted_run_and_stale_lock_does_not_block(ma
     resumed = train(tiny_config(maze_dataset, run, resume="true", **KILL_RUN))
     a, b = full.checkpoint, resumed.checkpoint
     for part in ("pretrained_model", "reward_model"):
-        wa, wb = load_file(str(a / part / "model.safetensors")), load_file(str(b / part / "model.safetensors"))
+        wa, wb = (
+            load_file(str(a / part / "model.safetensors")),
+            load_file(str(b / part / "model.safetensors")),
+        )
         assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa), part
     expected = reproducible_metrics(tmp_path / "full" / "metrics.jsonl")
     assert [m["env_steps"] for m in expected] == [2048, 4096, 6144, 8192, 10240, 10240]
@@ -340,3 +347,119 @@ def test_corrupt_or_foreign_artefact_is_one_clean_error(case, base_run, maze_dat
         )
         assert names in line and phrase in line, line
     assert snapshot(tmp_path) == before
+
+
+# --- one writer per dataset root and per repo; leftovers; hub names ------------------------------
+
+
+def published_checkpoint(tmp_path: Path) -> Path:
+    """A run checkpoint (random PPO weights) with an eval_info.json, ready to publish."""
+    import factories
+
+    run = tmp_path / "src_run"
+    (run / "checkpoints").mkdir(parents=True)
+    factories.make_run_checkpoint(run)
+    info = {"overall": {"pc_success": 10.0, "avg_sum_reward": 0.1, "n_episodes": 2}, "eval_settings": {}}
+    (run / "checkpoints" / "last" / "eval_info.json").write_text(json.dumps(info))
+    return run / "checkpoints" / "last"
+
+
+def push_args(checkpoint: Path, hub_dir: Path, repo_id: str = "me/maze_drail") -> list[str]:
+    return [f"--checkpoint={checkpoint}", f"--repo_id={repo_id}", f"--hub_dir={hub_dir}"]
+
+
+def test_second_converter_and_publisher_are_refused_at_once(tmp_path, capsys):
+    from lerobot_drail.scripts import convert as convert_cmd
+    from lerobot_drail.scripts import push as push_cmd
+
+    root = tmp_path / "datasets" / "maze_expert"
+    with locks.exclusive(root, "dataset root"):  # another process converting into it
+        line = expect_one_error(convert_cmd.main, ["--task=maze", f"--root={root}", "--n_episodes=1"], capsys)
+    assert f"dataset root {root} is being written by another process (pid {os.getpid()})" in line
+    assert not root.parent.exists()
+
+    checkpoint, hub_dir = published_checkpoint(tmp_path), tmp_path / "hub"
+    with locks.exclusive(hub_dir / "me" / "maze_drail", "model repo"):
+        line = expect_one_error(push_cmd.main, push_args(checkpoint, hub_dir), capsys)
+    assert "model repo" in line and "being written by another process" in line
+    assert not (hub_dir / "me" / "maze_drail").exists()
+
+
+def test_killed_conversion_leaves_only_a_temporary_folder_that_the_next_run_removes(tmp_path, capsys):
+    from lerobot_drail.scripts import convert as convert_cmd
+
+    root, log = tmp_path / "maze_expert", tmp_path / "convert.log"
+    env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    with open(log, "w") as f:
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "lerobot_drail.scripts.convert",
+                "--task=maze",
+                f"--root={root}",
+                "--n_episodes=500",
+            ],
+            cwd=REPO,
+            env=env,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+        )
+    try:
+        wait_for(lambda: any(tmp_path.glob(".maze_expert.tmp-*/meta")), proc, log)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert not root.exists() and list(tmp_path.glob(".maze_expert.tmp-*"))
+
+    convert_cmd.main(["--task=maze", f"--root={root}", "--n_episodes=1"])
+    assert (root / "meta" / "info.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["convert.log", "maze_expert"]
+
+
+def test_publication_interrupted_between_its_renames_is_put_back_then_replaced(tmp_path):
+    from lerobot_drail.scripts import push as push_cmd
+
+    checkpoint, hub_dir = published_checkpoint(tmp_path), tmp_path / "hub"
+    push_cmd.main(push_args(checkpoint, hub_dir))
+    repo = hub_dir / "me" / "maze_drail"
+    card = (repo / "README.md").read_text()
+
+    def interrupted_republication() -> None:
+        # Killed after setting the old repo aside and before renaming the new one in, with a
+        # staging folder half-written: the repo folder is missing.
+        os.rename(repo, repo.with_name(".maze_drail.old-deadbeef"))
+        repo.with_name(".maze_drail.tmp-x").mkdir()
+
+    interrupted_republication()
+    with locks.exclusive(repo, "model repo"):
+        assert locks.clean_leftovers(repo)[0] == repo  # the old copy is put back first
+    assert (repo / "README.md").read_text() == card
+    assert sorted(p.name for p in repo.parent.iterdir()) == ["maze_drail"]
+
+    interrupted_republication()
+    push_cmd.main(push_args(checkpoint, hub_dir))  # the next publication repairs, then replaces
+    assert (repo / "config.json").is_file() and (repo / "eval_info.json").is_file()
+    assert sorted(p.name for p in repo.parent.iterdir()) == ["maze_drail"]
+
+
+def test_repo_ids_never_resolve_onto_hub_namespaces_or_other_folders(tmp_path, capsys):
+    from lerobot_drail.scripts import push as push_cmd
+
+    checkpoint, hub_dir = published_checkpoint(tmp_path), tmp_path / "hub"
+    datasets_of_me = hub_dir / "datasets" / "me" / "maze_expert"
+    datasets_of_me.mkdir(parents=True)
+    (datasets_of_me / "keep.txt").write_text("a dataset repo")
+    for owner in ("datasets", "Datasets", "models", "spaces"):
+        line = expect_one_error(push_cmd.main, push_args(checkpoint, hub_dir, f"{owner}/me"), capsys)
+        assert "one of the hub's own namespaces" in line
+    assert (datasets_of_me / "keep.txt").read_text() == "a dataset repo"
+    assert sorted(p.name for p in (hub_dir / "datasets").iterdir()) == ["me"]
+
+    not_a_repo = hub_dir / "me" / "notes"
+    not_a_repo.mkdir(parents=True)
+    (not_a_repo / "todo.txt").write_text("mine")
+    line = expect_one_error(push_cmd.main, push_args(checkpoint, hub_dir, "me/notes"), capsys)
+    assert f"{not_a_repo} exists and is not a published model repo" in line
+    assert (not_a_repo / "todo.txt").read_text() == "mine"

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from lerobot.configs import parser
 
+from lerobot_drail import locks
 from lerobot_drail.scripts._cli import CommandError, cli_entry, import_task_modules
 from lerobot_drail.tasks.registry import TaskSpec, get_task, task_names
 
@@ -127,11 +128,23 @@ def validate(cfg: ConvertConfig, task: TaskSpec) -> None:
 @parser.wrap()
 def convert(cfg: ConvertConfig) -> None:
     """Records the dataset described by `cfg` and prints a short summary."""
-    from lerobot_drail.data.record import ExpertFailedError, record_expert_dataset
-
     task = load_task(cfg.task)
     validate(cfg, task)
     repo_id, root = resolve_repo_id(cfg), resolve_root(cfg)
+    # One writer per dataset root; what an interrupted conversion left next to it goes first.
+    with locks.exclusive(root, "dataset root"):
+        locks.clean_leftovers(root)
+        try:
+            _convert_into(cfg, task, repo_id, root)
+        except KeyboardInterrupt:
+            raise KeyboardInterrupt(
+                f"the dataset at {root} is unchanged (written only once complete); run the same command again"
+            ) from None
+
+
+def _convert_into(cfg: ConvertConfig, task: TaskSpec, repo_id: str, root: Path) -> None:
+    from lerobot_drail.data.record import ExpertFailedError, record_expert_dataset
+
     if root.exists() and not cfg.overwrite:
         raise FileExistsError(f"{root} already exists; pass --overwrite=true to replace it")
     if cfg.source is not None:
