@@ -36,7 +36,7 @@ def lock_path(target: Path) -> Path:
 @contextlib.contextmanager
 def exclusive(target: str | Path, what: str) -> Iterator[Path]:
     """Hold the exclusive lock of `target` (`what` names it in the error, e.g. "run folder")."""
-    target = Path(target).expanduser().absolute()
+    target = Path(target).expanduser().resolve()  # one lock per folder, whatever the path to it
     created = [p for p in reversed(target.parents) if not p.exists()]
     target.parent.mkdir(parents=True, exist_ok=True)
     path = lock_path(target)

@@ -200,6 +200,47 @@ def test_weights_only_never_runs_the_pickle(tmp_path, capsys):
     assert PAYLOAD_CALLS == ["ran"]
 
 
+def _hostile_archive(path: Path, numel: int, compressed: bool) -> Path:
+    """A torch archive of one 1-element tensor whose storage is patched to declare `numel`
+    float32 elements; with `compressed` its data member really holds them, as deflated zeros."""
+    import io
+
+    buf = io.BytesIO()
+    torch.save({"obs": torch.zeros(1)}, buf)
+    source = zipfile.ZipFile(io.BytesIO(buf.getvalue()))
+    with zipfile.ZipFile(path, "w") as out:
+        for info in source.infolist():
+            data = source.read(info)
+            if info.filename.endswith("data.pkl"):  # protocol 2: no frames, patch in place
+                at = data.find(b"K\x01", data.find(b"cpu"))
+                data = data[:at] + b"J" + numel.to_bytes(4, "little") + data[at + 2 :]
+            if compressed and info.filename.endswith("/data/0"):
+                member = zipfile.ZipInfo(info.filename)
+                member.compress_type = zipfile.ZIP_DEFLATED
+                with out.open(member, "w") as f:
+                    for _ in range(numel * 4 // (1 << 22)):
+                        f.write(bytes(1 << 22))
+                continue
+            out.writestr(info, data)
+    return path
+
+
+def test_files_declaring_more_than_they_hold_are_refused_before_loading(tmp_path, capsys, monkeypatch):
+    bomb = _hostile_archive(tmp_path / "bomb.pt", 1 << 24, compressed=True)  # 64 MiB in ~70 KB
+    assert bomb.stat().st_size < 100_000
+    loads = []
+    monkeypatch.setattr(torch, "load", lambda *a, **k: loads.append(a))
+    code, _, err = run_cli(["--task=maze", f"--source={bomb}", f"--root={tmp_path / 'o'}"], capsys)
+    assert code == 2 and "declares 67108864 bytes" in err and "compressed" in err, err
+    assert loads == []  # refused from the zip directory, before torch allocated anything
+    monkeypatch.undo()
+
+    liar = _hostile_archive(tmp_path / "liar.pt", (1 << 31) - 1, compressed=False)  # 8 GiB declared
+    code, _, err = run_cli(["--task=maze", f"--source={liar}", f"--root={tmp_path / 'o'}"], capsys)
+    assert code == 2 and "does not match expected size" in err and str(liar) in err, err
+    assert not (tmp_path / "o").exists()
+
+
 def test_source_rejects_recording_options_and_existing_root(tmp_path, capsys):
     src = tmp_path / "f.pt"
     torch.save(original_dict(), src)

@@ -107,6 +107,7 @@ def _load_weights_only(path: Path) -> Any:
     # torch.save has written zip archives since torch 1.6; anything else is not such a file.
     if not zipfile.is_zipfile(path):
         raise OriginalFileError(f"{path} is not a torch archive (torch.save's zip format)")
+    _check_declared_sizes(path)
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:
@@ -117,6 +118,33 @@ def _load_weights_only(path: Path) -> Any:
                 "loader); only plain tensors in a dict are accepted"
             ) from None
         raise OriginalFileError(f"{path} is not a readable torch archive: {first[:200]}") from None
+
+
+def _check_declared_sizes(path: Path) -> None:
+    """Bound what loading `path` may allocate, from its zip directory alone (nothing is read).
+
+    torch.save writes every member uncompressed, and torch allocates each storage at the size
+    its member declares: a compressed member (or one whose declared size is not the bytes it
+    holds) could make a few-KB file allocate gigabytes, so it is refused. Storages that
+    declare more elements than their member holds are refused by torch itself before any
+    allocation. With these checks, what the file's tensors hold is at most the file's size."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = archive.infolist()
+    except (zipfile.BadZipFile, OSError) as e:
+        raise OriginalFileError(f"{path} is not a readable torch archive: {e}") from None
+    size = path.stat().st_size
+    for member in members:
+        if member.compress_type != zipfile.ZIP_STORED or member.file_size != member.compress_size:
+            raise OriginalFileError(
+                f"refusing {path}: its member {member.filename} declares {member.file_size} bytes from "
+                f"{member.compress_size} stored (compressed); torch.save writes uncompressed archives"
+            )
+    declared = sum(member.file_size for member in members)
+    if declared > size:
+        raise OriginalFileError(
+            f"refusing {path}: its members declare {declared} bytes but the file has {size}"
+        )
 
 
 def _tensor(path: Path, data: dict, key: str, ndim: int) -> torch.Tensor:

@@ -29,6 +29,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.rewards.factory import make_reward_model
 from lerobot.utils.constants import ACTION
+from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
 
 import lerobot_drail
@@ -236,7 +237,7 @@ def _train(cfg: TrainConfig) -> TrainResult:
             reward_model=cfg.reward_model is not None,
         )
     torch.set_num_threads(cfg.torch_threads)
-    torch.manual_seed(cfg.seed)
+    set_seed(cfg.seed)  # torch, numpy and random: the saved RNG state is the same in identical runs
 
     expert = load_expert(cfg, task) if cfg.reward_model is not None else None
     policy, reward_model = configure_models(cfg, task)

@@ -25,6 +25,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
 
 from lerobot_drail import checkpoint as ckpt
@@ -112,7 +113,7 @@ def _train_offline(cfg: TrainConfig) -> TrainResult:
     if resume_from is not None:
         ckpt.check_resume_checkpoint(resume_from, ["policy"], reward_model=False)
     torch.set_num_threads(cfg.torch_threads)
-    torch.manual_seed(cfg.seed)
+    set_seed(cfg.seed)  # torch, numpy and random: the saved RNG state is the same in identical runs
 
     expert = load_expert_transitions(
         cfg.dataset.root,
