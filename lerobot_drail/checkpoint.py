@@ -271,20 +271,31 @@ RESUMABLE_CHANGES = (
 def check_same_config(checkpoint: Path, train_config: Any) -> None:
     """Refuse to resume `checkpoint` with a config that differs from the one it was trained with
     (another task, method, architecture or hyperparameter), except for `RESUMABLE_CHANGES`.
+    A field that one side lacks altogether (a checkpoint older than the field) is not compared.
     Call it once the trainer has filled the config's derived fields (feature shapes)."""
     path = checkpoint / PRETRAINED_MODEL / TRAIN_CONFIG
     saved = _flatten(read_json(path))
     ours = _flatten(json.loads(json.dumps(draccus.encode(train_config))))
+    unset = "<unset>"
+
+    def compared(key: str) -> bool:
+        if any(key == f or key.startswith(f + ".") for f in RESUMABLE_CHANGES):
+            return False
+        if key in saved and key in ours:
+            return True
+        # Only on one side: a difference where the other side has a value above it (e.g. a
+        # reward model config against `reward_model: null`), not where it predates the field.
+        other = ours if key in saved else saved
+        parts = key.split(".")
+        return any(".".join(parts[:i]) in other for i in range(1, len(parts)))
+
     differ = [
-        key
-        for key in sorted(set(saved) | set(ours))
-        if not any(key == f or key.startswith(f + ".") for f in RESUMABLE_CHANGES)
-        and saved.get(key, "<unset>") != ours.get(key, "<unset>")
+        k
+        for k in sorted(saved.keys() | ours.keys())
+        if compared(k) and saved.get(k, unset) != ours.get(k, unset)
     ]
     if differ:
-        shown = "; ".join(
-            f"{k}: {saved.get(k, '<unset>')} there, {ours.get(k, '<unset>')} here" for k in differ[:4]
-        )
+        shown = "; ".join(f"{k}: {saved.get(k, unset)} there, {ours.get(k, unset)} here" for k in differ[:4])
         more = f" (and {len(differ) - 4} more)" if len(differ) > 4 else ""
         raise ValueError(
             f"checkpoint {checkpoint} was trained with another config ({path}): {shown}{more}; "

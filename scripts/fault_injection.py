@@ -171,9 +171,8 @@ def main() -> int:
     )
 
     full, killed = work / "uninterrupted", work / "killed"
-    outcome, full_s = train_once(
-        run_args(opts.config, dataset, full, opts.iterations), work / "uninterrupted.log", None
-    )
+    args = run_args(opts.config, dataset, full, opts.iterations)
+    outcome, full_s = train_once(args, full, work / "uninterrupted.log", None)
     if outcome != "exit 0":
         print(f"the uninterrupted run failed ({outcome}); see {work / 'uninterrupted.log'}", file=sys.stderr)
         return 1

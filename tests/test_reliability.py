@@ -463,3 +463,22 @@ def test_repo_ids_never_resolve_onto_hub_namespaces_or_other_folders(tmp_path, c
     line = expect_one_error(push_cmd.main, push_args(checkpoint, hub_dir, "me/notes"), capsys)
     assert f"{not_a_repo} exists and is not a published model repo" in line
     assert (not_a_repo / "todo.txt").read_text() == "mine"
+
+
+def test_resume_config_check_ignores_fields_a_checkpoint_predates(maze_dataset, tmp_path):
+    import draccus
+
+    from lerobot_drail.checkpoint import check_same_config
+
+    cfg = tiny_config(maze_dataset, tmp_path / "run")
+    saved = json.loads(json.dumps(draccus.encode(cfg)))
+    path = tmp_path / "ck" / "pretrained_model" / "train_config.json"
+    path.parent.mkdir(parents=True)
+    del saved["env_options"]  # written before the field existed
+    saved["total_env_steps"] = 10**6  # a longer budget: allowed
+    path.write_text(json.dumps(saved))
+    check_same_config(tmp_path / "ck", cfg)
+    saved["reward_model"] = None  # an offline or env-reward run
+    path.write_text(json.dumps(saved))
+    with pytest.raises(ValueError, match=r"reward_model\.\w+: <unset> there"):
+        check_same_config(tmp_path / "ck", cfg)
