@@ -181,13 +181,19 @@ def main() -> int:
     attempts: list[str] = []
     resume = "false"
     for attempt in range(opts.kills + 1):
-        # A random moment between the run's last checkpoint and its end (the final line is
-        # line iterations + 1): after metrics line k, plus up to 1.5 s (inside the checkpoint
-        # write that follows a line, the next iteration, the final evaluation ...).
+        # The first kill lands before the first checkpoint (right after metrics.jsonl appears);
+        # each later one at a random moment between the last checkpoint and the end: up to
+        # 1.5 s after a random metrics line k (inside the checkpoint write that follows a line,
+        # the next iteration, the final evaluation; the final line is iterations + 1).
         done = max((int(p.name) for p in checkpoints_in(killed)), default=0) // (N_ENVS * N_STEPS)
-        kill_at = (
-            (rng.randint(done, opts.iterations + 1), rng.uniform(0.0, 1.5)) if attempt < opts.kills else None
-        )
+        finished = (killed / "checkpoints" / "last" / "eval_info.json").is_file()
+        if attempt == opts.kills or finished:
+            kill_at = None
+        else:
+            kill_at = (
+                0 if attempt == 0 else rng.randint(done + 1, opts.iterations + 1),
+                rng.uniform(0.0, 1.5),
+            )
         args = [*run_args(opts.config, dataset, killed, opts.iterations), f"--resume={resume}"]
         outcome, seconds = train_once(args, killed, work / "killed.log", kill_at)
         fault = "none" if kill_at is None else f"kill -9 {kill_at[1]:.2f} s after metrics line {kill_at[0]}"
