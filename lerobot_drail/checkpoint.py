@@ -313,6 +313,17 @@ def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def load_weights_into(model: torch.nn.Module, folder: Path) -> None:
+    """Load the weights saved in `folder` (`save_pretrained`) into this run's `model`; weights
+    that fit neither the folder's config.json nor this run's model are a `CorruptFileError`."""
+    try:
+        model.load_state_dict(type(model).from_pretrained(folder).state_dict())
+    except RuntimeError as e:
+        raise CorruptFileError(
+            f"the weights in {folder} do not fit its config.json or this run's model: {' '.join(str(e).split())[:300]}"
+        ) from None
+
+
 def load_loop_tensors(training_state: Path) -> dict[str, torch.Tensor]:
     """The training loop's tensors saved in a `training_state` folder."""
     path = training_state / "loop_tensors.safetensors"

@@ -285,8 +285,14 @@ CORRUPTIONS = {
         f"{CK}/pretrained_model/train_config.json",
         "reward_model.hidden_dims: [64, 64] there, [32, 32] here",
     ),
+    "policy weights of another architecture": (
+        lambda r: _edit_json(r / CK / "pretrained_model/config.json", lambda c: c.update(hidden_dims=[16])),
+        f"{CK}/pretrained_model",
+        "its config.json",
+    ),
 }
 EVAL_TOO = {
+    "policy weights of another architecture",
     "empty policy weights",
     "truncated policy weights",
     "invalid config.json",
@@ -297,11 +303,14 @@ EVAL_TOO = {
 }
 
 
-def _edit_train_config(run: Path, edit) -> None:
-    path = run / CK / "pretrained_model" / "train_config.json"
+def _edit_json(path: Path, edit) -> None:
     config = json.loads(path.read_text())
     edit(config)
     path.write_text(json.dumps(config))
+
+
+def _edit_train_config(run: Path, edit) -> None:
+    _edit_json(run / CK / "pretrained_model" / "train_config.json", edit)
 
 
 def snapshot(folder: Path) -> dict[str, str]:

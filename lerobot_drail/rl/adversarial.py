@@ -261,10 +261,9 @@ def _train(cfg: TrainConfig) -> TrainResult:
     recent: list[dict[str, float]] = []  # the window of recent episodes behind the train_* metrics
     if resume_from is not None:
         ckpt.check_same_config(resume_from, cfg)
-        policy.load_state_dict(PPOPolicy.from_pretrained(resume_from / ckpt.PRETRAINED_MODEL).state_dict())
+        ckpt.load_weights_into(policy, resume_from / ckpt.PRETRAINED_MODEL)
         if reward_model is not None:
-            reward_state = type(reward_model).from_pretrained(resume_from / ckpt.REWARD_MODEL).state_dict()
-            reward_model.load_state_dict(reward_state)
+            ckpt.load_weights_into(reward_model, resume_from / ckpt.REWARD_MODEL)
         tensors, state = ckpt.load_training_state(
             resume_from, optimizers, keys=("iteration", "wall_time_s", "collector")
         )

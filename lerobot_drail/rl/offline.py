@@ -150,7 +150,7 @@ def _train_offline(cfg: TrainConfig) -> TrainResult:
 
     if resume_from is not None:
         ckpt.check_same_config(resume_from, cfg)
-        policy.load_state_dict(type(policy).from_pretrained(resume_from / ckpt.PRETRAINED_MODEL).state_dict())
+        ckpt.load_weights_into(policy, resume_from / ckpt.PRETRAINED_MODEL)
         _, state = ckpt.load_training_state(resume_from, optimizers, keys=("epoch", "wall_time_s"))
         start_epoch, wall_offset, last_eval = state["epoch"], state["wall_time_s"], state.get("last_eval")
         logger.info("resuming %s from %s (epoch %d)", run_dir, resume_from.name, start_epoch)
