@@ -313,6 +313,18 @@ def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def resolve_init_checkpoint(path: Path) -> tuple[Path, Path | None]:
+    """The pretrained_model folder and, where present, the training_state folder of `path`,
+    a checkpoint folder or a pretrained_model folder (see `TrainConfig.init_from`)."""
+    path = path.resolve()
+    if (path / PRETRAINED_MODEL).is_dir():
+        path = path / PRETRAINED_MODEL
+    if not (path / "model.safetensors").is_file():
+        raise FileNotFoundError(f"init_from={path} is neither a checkpoint nor a pretrained_model folder")
+    training_state = path.parent / TRAINING_STATE if path.name == PRETRAINED_MODEL else None
+    return path, training_state if training_state is not None and training_state.is_dir() else None
+
+
 def load_weights_into(model: torch.nn.Module, folder: Path) -> None:
     """Load the weights saved in `folder` (`save_pretrained`) into this run's `model`; weights
     that fit neither the folder's config.json nor this run's model are a `CorruptFileError`."""
