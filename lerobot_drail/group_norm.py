@@ -21,7 +21,9 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 from importlib import resources
+from pathlib import Path
 
 import torch
 from torch import Tensor
@@ -29,6 +31,10 @@ from torch import Tensor
 log = logging.getLogger(__name__)
 
 _CPP_SOURCE = "group_norm_nhwc.cpp"  # in lerobot_drail/kernels/, shipped as package data
+_EXTENSION = "lerobot_drail_group_norm_nhwc_v5"
+# torch marks a build in progress with a plain `lock` file; a process killed while compiling
+# leaves it behind and every later build waits on it forever. A build takes under 3 minutes here.
+STALE_LOCK_S = 600
 
 _lock = threading.Lock()
 _module = None
@@ -52,7 +58,8 @@ def _load():
 
                 source = resources.files("lerobot_drail.kernels").joinpath(_CPP_SOURCE).read_text()
                 _module = load_inline(
-                    name="lerobot_drail_group_norm_nhwc_v5",
+                    name=_EXTENSION,
+                    build_directory=str(_build_directory()),
                     cpp_sources=source,
                     functions=["gn_forward", "gn_backward"],
                     # as PyTorch is built: lets the clamps and the exp vectorise (no reassociation)
@@ -65,6 +72,23 @@ def _load():
             finally:
                 ext_log.setLevel(level)
     return _module
+
+
+def _build_directory() -> Path:
+    """The kernel's build folder under torch's extension root, freed of a stale build lock."""
+    from torch.utils.cpp_extension import get_default_build_root
+
+    folder = Path(get_default_build_root()) / "lerobot_drail" / _EXTENSION
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = folder / "lock"
+    try:
+        age = time.time() - lock.stat().st_mtime
+    except FileNotFoundError:
+        return folder
+    if age > STALE_LOCK_S:
+        log.warning("removing %s, left %.0f s ago by an interrupted build", lock, age)
+        lock.unlink(missing_ok=True)
+    return folder
 
 
 def _isa_flags() -> list[str]:

@@ -72,3 +72,20 @@ def test_fused_silu_is_accurate_over_a_wide_range():
     want = F.silu(F.group_norm(x.contiguous(), 4, w, b))
     assert want.min() < -0.2 and want.max() > 200 and torch.isfinite(got).all()
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-4)
+
+
+def test_stale_build_lock_is_removed_and_a_fresh_one_kept(tmp_path, monkeypatch):
+    import os
+    import time
+
+    import torch.utils.cpp_extension as cpp_extension
+
+    monkeypatch.setattr(cpp_extension, "get_default_build_root", lambda: str(tmp_path))
+    folder = tmp_path / "lerobot_drail" / group_norm._EXTENSION
+    folder.mkdir(parents=True)
+    lock = folder / "lock"
+    lock.write_text("")
+    assert group_norm._build_directory() == folder and lock.exists()  # a build may be running
+    old = time.time() - group_norm.STALE_LOCK_S - 1
+    os.utime(lock, (old, old))
+    assert group_norm._build_directory() == folder and not lock.exists()  # left by a killed build
