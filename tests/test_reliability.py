@@ -36,7 +36,9 @@ def cli_args(cfg_overrides: dict, dataset: Path, out: Path) -> list[str]:
 
 
 def start_training(args: list[str], log: Path) -> subprocess.Popen:
-    """`lerobot-drail-train` in a real child process that runs this worktree's code."""
+    """`lerobot-drail-train` in a real child process that runs this worktree's code, with SIGINT
+    handled as in a terminal (a shell's background job inherits it ignored, and Python then
+    never raises KeyboardInterrupt)."""
     env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     with open(log, "w") as f:
         return subprocess.Popen(
@@ -45,6 +47,7 @@ def start_training(args: list[str], log: Path) -> subprocess.Popen:
             env=env,
             stdout=f,
             stderr=subprocess.STDOUT,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
 
 
@@ -84,7 +87,9 @@ def test_kill9_resume_matches_uninterrupted_run_and_stale_lock_does_not_block(ma
     proc = start_training(cli_args(KILL_RUN, maze_dataset, run), log)
     try:
         wait_for(lambda: last_steps(run) >= 2 * 8 * 256, proc, log)
-        # While it runs, a second writer is refused at once, fresh or resuming.
+        # Stopped there, it holds the folder however fast the rest of its run would go; a
+        # second writer is refused at once, fresh or resuming.
+        proc.send_signal(signal.SIGSTOP)
         for resume in ("false", "true"):
             with pytest.raises(BusyError, match=f"being written by another process \\(pid {proc.pid}\\)"):
                 train(tiny_config(maze_dataset, run, resume=resume, **KILL_RUN))
