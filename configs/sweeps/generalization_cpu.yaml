@@ -1,14 +1,14 @@
 # CPU-sized generalisation study: Maze at 25/50/75/100 % demonstration coverage, DRAIL, GAIL and
-# BC, 3 seeds (36 runs). Online runs: 2M env steps (learning rate decayed over them), an
+# BC, 3 seeds (36 runs). Online runs: 1M env steps (learning rate decayed over them), an
 # evaluation every 500k; BC: 500 epochs. Each coverage's 100 demonstrations are recorded by the
 # sweep when missing (outputs/datasets/maze_expert_cov<c>). Training and evaluation on all 26
 # cells (the task's train_options), 100 evaluation episodes, as the paper.
-# About 3 h on an idle 2-core machine (2 runs at once; more beside other jobs):
+# About 1.5-2 h on a 2-core machine (2 runs at once; more beside other jobs):
 #   lerobot-drail-sweep --config_path=configs/sweeps/generalization_cpu.yaml
 #   lerobot-drail-report outputs/sweeps/generalization_cpu --out=results/maze_generalization
 output_dir: outputs/sweeps/generalization_cpu
 max_concurrent: 2
-online_overrides: [--total_env_steps=2000000, --eval.every_env_steps=500000, --save_every_env_steps=250000]
+online_overrides: [--total_env_steps=1000000, --eval.every_env_steps=500000, --save_every_env_steps=250000]
 offline_overrides: [--epochs=500, --eval_every_epochs=100, --save_every_epochs=100]
 grids:
   - tasks: [maze]
