@@ -16,60 +16,23 @@ On CPU both U-Nets run in channels-last memory with `group_norm.group_norm_nhwc`
 float32 rounding; about 1.3-1.5x faster per training step, `results/unet_profile.md`);
 `channels_last=False`, other devices, or a missing C++ compiler keep the NCHW layout.
 
-Which trunk a model uses follows from its observation feature: `observation.image` with a
-(C, H, W) shape selects these networks, `observation.state` the MLPs.
+Which trunk a model uses follows from its observation feature (`lerobot_drail.features`):
+`observation.image` with a (C, H, W) shape selects these networks, `observation.state` the MLPs.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import torch
-from lerobot.configs.types import FeatureType, PolicyFeature
-from lerobot.utils.constants import OBS_IMAGE, OBS_STATE
 from torch import Tensor, nn
 
 from lerobot_drail.group_norm import available as nhwc_group_norm_available
 from lerobot_drail.group_norm import group_norm_nhwc
 from lerobot_drail.nn import mlp
 
-# --- features -----------------------------------------------------------------------------------
-
-
-def task_obs_shape(task: Any) -> tuple[int, ...]:
-    """(C, H, W) for a pixel task, (obs_dim,) for a vector task."""
-    return tuple(task.image_shape) if task.image_shape is not None else (task.obs_dim,)
-
-
-def observation_features(obs_shape: Sequence[int]) -> dict[str, PolicyFeature]:
-    """The LeRobot input feature of an observation shape: a (C, H, W) shape is the VISUAL
-    feature `observation.image`, a 1-D shape the STATE feature `observation.state`."""
-    shape = tuple(int(s) for s in obs_shape)
-    if len(shape) == 3:
-        return {OBS_IMAGE: PolicyFeature(type=FeatureType.VISUAL, shape=shape)}
-    if len(shape) == 1:
-        return {OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=shape)}
-    raise ValueError(f"observations must be (dim,) vectors or (C, H, W) images, got shape {shape}")
-
-
-def observation_key(input_features: dict[str, PolicyFeature]) -> str:
-    """`observation.image` when the model has that (C, H, W) input, else `observation.state`."""
-    feature = input_features.get(OBS_IMAGE)
-    if feature is not None:
-        if len(feature.shape) != 3:
-            raise ValueError(f"'{OBS_IMAGE}' must have a (C, H, W) shape, got {tuple(feature.shape)}")
-        return OBS_IMAGE
-    return OBS_STATE
-
-
-def image_shape_of(input_features: dict[str, PolicyFeature]) -> tuple[int, int, int] | None:
-    """The (C, H, W) of the `observation.image` input, or None for a vector model."""
-    if observation_key(input_features) != OBS_IMAGE:
-        return None
-    c, h, w = input_features[OBS_IMAGE].shape
-    return int(c), int(h), int(w)
+# --- frames -------------------------------------------------------------------------------------
 
 
 def to_unit_frames(frames: Tensor) -> Tensor:

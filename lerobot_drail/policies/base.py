@@ -9,7 +9,7 @@ from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.optim.optimizers import AdamConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 
-from lerobot_drail.vision import image_shape_of, observation_key
+from lerobot_drail.features import image_shape_of, observation_key
 
 
 @dataclass

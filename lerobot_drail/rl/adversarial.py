@@ -37,13 +37,13 @@ from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
 from lerobot_drail.evaluation import headline
+from lerobot_drail.features import observation_features, task_obs_shape
 from lerobot_drail.nn import RunningMeanStd
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.rewards.base import AdversarialRewardModel
 from lerobot_drail.rl.ppo import PPOHyperparameters, ppo_loss, ppo_update, scale_by_return_std
 from lerobot_drail.rl.rollout import Rollout, RolloutCollector
 from lerobot_drail.tasks import TaskSpec, get_task
-from lerobot_drail.vision import observation_features, task_obs_shape
 
 logger = logging.getLogger(__name__)
 

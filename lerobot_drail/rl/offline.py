@@ -32,10 +32,11 @@ from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
 from lerobot_drail.evaluation import headline
+from lerobot_drail.features import observation_features, task_obs_shape
 from lerobot_drail.nn import flush_denormals_in_step
 from lerobot_drail.rl.adversarial import TrainResult, run_evaluation
 from lerobot_drail.tasks import TaskSpec, get_task
-from lerobot_drail.vision import observation_features, task_obs_shape, to_unit_frames
+from lerobot_drail.vision import to_unit_frames
 
 logger = logging.getLogger(__name__)
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import RewardModelConfig
 
-from lerobot_drail.rewards.base import AdversarialRewardConfig
+from lerobot_drail.rewards.configuration_base import AdversarialRewardConfig
 
 
 @RewardModelConfig.register_subclass("diffail")
