@@ -631,9 +631,8 @@ def publish_dataset(
 
 def _push_dataset_to_hf(root: Path, repo_id: str, card: str, private: bool) -> str:
     from huggingface_hub.errors import RevisionNotFoundError
+    from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from lerobot_drail.data.record import CODEBASE_VERSION
 
     with _hf_session(f"dataset {repo_id}") as api:
         # Fails before any upload when the Hub cannot be reached.

@@ -23,7 +23,8 @@ import torch
 
 import lerobot_drail  # noqa: F401
 from lerobot_drail.data.load import load_expert_transitions
-from lerobot_drail.data.record import Episode, record_expert_dataset, write_episodes_dataset
+from lerobot_drail.data.record import record_expert_dataset
+from lerobot_drail.data.writer import Episode, write_episodes_dataset
 from lerobot_drail.rewards.drail.configuration_drail import DrailConfig
 from lerobot_drail.rewards.drail.modeling_drail import DrailRewardModel
 from lerobot_drail.scripts import score as score_cmd

@@ -203,15 +203,15 @@ def test_render_draws_the_goal():
 
 
 def test_dataset_card_fills():
-    from lerobot_drail.data import record
+    from lerobot_drail.data import cards
 
-    template = record._card_template(TASK)
+    template = cards.card_template(TASK)
     env = AntReachEnv(**TASK.record_options)
-    values = record._static_card_values(
+    values = cards.recorded_card_values(
         TASK, env, None, "me/ant_reach_expert", 0, 3, TASK.record_options, None, TASK.default_transitions
     )
-    values.update({k: "1" for k in record._DYNAMIC_CARD_KEYS})
-    card = record.fill_card(template, values, TASK)
+    values.update({k: "1" for k in cards.DYNAMIC_CARD_KEYS})
+    card = cards.fill_card(template, values, TASK)
     body = card.split("---", 2)[2].split("## Regenerate")[0]
     assert "{" not in body and "Noise level 0.0" in card and "(107)" in card
     assert ", ".join(TASK.obs_names) in card and "--task=ant_reach" in card

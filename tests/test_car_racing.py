@@ -119,7 +119,8 @@ def test_image_dataset_round_trip(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_drail.data.load import DatasetError, load_expert_transitions
-    from lerobot_drail.data.record import dataset_features, record_expert_dataset
+    from lerobot_drail.data.record import record_expert_dataset
+    from lerobot_drail.data.writer import dataset_features
 
     features = dataset_features(TASK)
     assert features["observation.image"]["shape"] == (64, 64, 2) and "observation.state" not in features

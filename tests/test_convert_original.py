@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from lerobot_drail.data.load import load_expert_transitions
-from lerobot_drail.data.record import dataset_features
+from lerobot_drail.data.writer import dataset_features
 from lerobot_drail.scripts import convert as convert_cmd
 
 EPISODE_LENGTHS = (7, 12, 5)

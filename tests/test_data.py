@@ -495,9 +495,9 @@ def test_run_cli_exit_codes(capsys):
 
 
 def test_card_template_errors(tmp_path, monkeypatch):
-    from lerobot_drail.data import record
+    from lerobot_drail.data import cards
 
-    monkeypatch.setattr(record, "cards_dir", lambda: tmp_path / "cards")
+    monkeypatch.setattr(cards, "cards_dir", lambda: tmp_path / "cards")
     with pytest.raises(FileNotFoundError, match=r"dataset card template .*maze.md"):
         record_expert_dataset(MAZE, tmp_path / "maze", REPO_ID, n_episodes=1)
     (tmp_path / "cards").mkdir()

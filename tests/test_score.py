@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_drail.data.record import Episode, write_episodes_dataset
+from lerobot_drail.data.writer import Episode, write_episodes_dataset
 from lerobot_drail.rewards.drail.configuration_drail import DrailConfig
 from lerobot_drail.rewards.drail.modeling_drail import DrailRewardModel
 from lerobot_drail.scripts import score as score_cmd

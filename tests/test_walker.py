@@ -11,7 +11,8 @@ from factories import assert_resumes_exactly, parse_train_config
 from safetensors.torch import load_file
 
 from lerobot_drail.configs import TrainConfig
-from lerobot_drail.data.record import Episode, keeps_episode
+from lerobot_drail.data.record import keeps_episode
+from lerobot_drail.data.writer import Episode
 from lerobot_drail.experts import MissingExpertError, PolicyExpert, export_expert
 from lerobot_drail.nn import RunningMeanStd
 from lerobot_drail.rl.adversarial import train

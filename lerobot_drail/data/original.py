@@ -29,15 +29,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
+from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
-from lerobot_drail.data.record import (
-    CODEBASE_VERSION,
-    Episode,
-    cards_dir,
-    fill_card,
-    task_card_values,
-    write_episodes_dataset,
-)
+from lerobot_drail.data.cards import cards_dir, fill_card, task_card_values
+from lerobot_drail.data.writer import Episode, write_episodes_dataset
 
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec

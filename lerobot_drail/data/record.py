@@ -1,34 +1,23 @@
 """Record scripted-expert demonstrations straight into a LeRobotDataset v3 folder.
 
-The dataset is written into a temporary sibling folder and renamed onto `root` only once it
-is complete (parquet closed, metadata finalized, card written), so `root` is never half-written.
-`write_episodes_dataset` is the same writer for episodes that come from elsewhere (a converted
-demonstration file, `lerobot_drail.data.original`).
+`record_expert_dataset` rolls out a task's expert, keeps its successful episodes
+(`keeps_episode`) and writes them with `lerobot_drail.data.writer` (atomically), with a card
+from `lerobot_drail.data.cards`.
 """
 
 from __future__ import annotations
 
-import os
-import shutil
-import string
-import time
-from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager, suppress
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-import lerobot_drail
+from lerobot_drail.data import cards
+from lerobot_drail.data.writer import Episode, add_episode, check_destination, new_dataset, write_atomically
 
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec
-
-CODEBASE_VERSION = "v3.0"
-NEXT_OBS_KEY = "next.observation.state"
-OVERWRITE_FLAG = "--overwrite=true"
 
 
 class ExpertFailedError(RuntimeError):
@@ -47,61 +36,6 @@ class RecordSummary:
     expert_success_rate: float  # kept episodes / attempted episodes
     options: dict[str, Any]  # the env options used (task defaults merged with overrides)
     seed: int
-
-
-@dataclass
-class Episode:
-    """One episode as written into a dataset (one frame per transition)."""
-
-    obs: np.ndarray  # [T, obs_dim] float32 (pixel tasks: [T, C, H, W] uint8), observation before each action
-    actions: np.ndarray  # [T, action_dim] float32, executed (clipped) action
-    rewards: np.ndarray  # [T] float32
-    success: np.ndarray  # [T] bool
-    # Optional (converted datasets, `write_episodes_dataset(..., transitions=True)`): the
-    # observation after each action, the last one the episode's final observation, and the
-    # source's truncation flags.
-    next_obs: np.ndarray | None = None  # [T, obs_dim] float32
-    truncated: np.ndarray | None = None  # [T] bool
-
-    def __len__(self) -> int:
-        return len(self.actions)
-
-    def head(self, n: int) -> Episode:
-        """The first `n` transitions (an episode cut at a transition budget)."""
-        cut = [None if v is None else v[:n] for v in (self.next_obs, self.truncated)]
-        return Episode(self.obs[:n], self.actions[:n], self.rewards[:n], self.success[:n], *cut)
-
-
-def dataset_features(task: TaskSpec, transitions: bool = False) -> dict[str, dict[str, Any]]:
-    """The LeRobot feature schema of an expert dataset of `task` (pixel tasks store their
-    observation as the image `observation.image`, see `lerobot_drail.data.images`); with
-    `transitions` (vector tasks), also `next.observation.state` and `next.truncated`."""
-    if task.is_image:
-        from lerobot_drail.data.images import IMAGE_KEY, image_feature
-
-        obs_feature = {IMAGE_KEY: image_feature(task)}
-    else:
-        obs_feature = {
-            "observation.state": {"dtype": "float32", "shape": (task.obs_dim,), "names": list(task.obs_names)}
-        }
-    features = {
-        **obs_feature,
-        "action": {"dtype": "float32", "shape": (task.action_dim,), "names": list(task.action_names)},
-        "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
-        "next.done": {"dtype": "bool", "shape": (1,), "names": None},
-        "next.success": {"dtype": "bool", "shape": (1,), "names": None},
-    }
-    if transitions:
-        if task.is_image:
-            raise ValueError(f"transitions are stored for vector tasks only, not for {task.name}")
-        features[NEXT_OBS_KEY] = {**obs_feature["observation.state"]}
-        features["next.truncated"] = {"dtype": "bool", "shape": (1,), "names": None}
-    return features
-
-
-def cards_dir() -> Path:
-    """The repository's `datasets_cards/` folder (card templates)."""
-    return Path(lerobot_drail.__file__).resolve().parents[1] / "datasets_cards"
 
 
 def record_expert_dataset(
@@ -140,35 +74,21 @@ def record_expert_dataset(
     if task.make_expert is None:
         raise ValueError(f"task {task.name!r} has no scripted expert to record demonstrations with")
     check_destination(root, overwrite)
-    template = _card_template(task)
+    template = cards.card_template(task)
 
     env_options = {**task.record_options, **(options or {})}
     env = task.make_env(**env_options)
     try:
         expert = task.make_expert(seed=seed, **(expert_kwargs or {}))
-        card_values = _static_card_values(
+        card_values = cards.recorded_card_values(
             task, env, expert, repo_id, n_episodes, seed, env_options, expert_kwargs, n_transitions
         )
-        _check_placeholders(template, set(card_values) | _DYNAMIC_CARD_KEYS, task)
+        cards.check_placeholders(template, set(card_values) | cards.DYNAMIC_CARD_KEYS, task)
 
         def write(tmp: Path) -> None:
             nonlocal kept, attempts
             kept, attempts = _record_into(tmp, task, env, expert, repo_id, n_episodes, seed, n_transitions)
-            n_frames = sum(len(ep) for ep in kept)
-            success_rate = len(kept) / attempts
-            card = template.format_map(
-                {
-                    **card_values,
-                    "n_episodes": len(kept),
-                    "n_frames": n_frames,
-                    "attempts": attempts,
-                    "expert_success_rate": f"{success_rate:.3f}",
-                    "expert_success_percent": f"{100 * success_rate:.1f}",
-                    "mean_episode_length": f"{n_frames / len(kept):.1f}",
-                    "episode_returns": ", ".join(f"{float(ep.rewards.sum()):.1f}" for ep in kept),
-                    "date": datetime.now(UTC).date().isoformat(),
-                }
-            )
+            card = template.format_map({**card_values, **cards.recorded_counts(kept, attempts)})
             (tmp / "README.md").write_text(card)
 
         kept: list[Episode] = []
@@ -191,58 +111,6 @@ def record_expert_dataset(
     )
 
 
-def write_episodes_dataset(
-    task: TaskSpec,
-    root: Path,
-    repo_id: str,
-    episodes: Iterable[Episode],
-    card: str,
-    overwrite: bool = False,
-    transitions: bool = False,
-) -> None:
-    """Writes `episodes` as a LeRobotDataset of `task` (the schema of `dataset_features`) with
-    `card` as its README.md, atomically like `record_expert_dataset`. With `transitions`, every
-    episode's `next_obs` and `truncated` are stored too."""
-    root = Path(root)
-    check_destination(root, overwrite)
-
-    def write(tmp: Path) -> None:
-        with _new_dataset(tmp, task, repo_id, transitions) as dataset:
-            for episode in episodes:
-                _add_episode(dataset, task, episode)
-        (tmp / "README.md").write_text(card)
-
-    write_atomically(root, write)
-
-
-def write_atomically(root: Path, write: Callable[[Path], None]) -> None:
-    """Runs `write(tmp)` on a temporary sibling of `root`, then renames it onto `root`; on any
-    failure neither the temporary folder nor parents created for it are left behind."""
-    created_parents = [p for p in reversed(root.parents) if not p.exists()]
-    root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = root.parent / f".{root.name}.tmp-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
-        write(tmp)
-        _replace(tmp, root)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        for parent in reversed(created_parents):
-            if parent.is_dir() and not any(parent.iterdir()):
-                parent.rmdir()
-        raise
-
-
-def check_destination(root: Path, overwrite: bool) -> None:
-    if not root.exists():
-        return
-    if not overwrite:
-        raise FileExistsError(f"{root} already exists; pass {OVERWRITE_FLAG} to replace it")
-    # Refuse to replace anything that is not a dataset (a typo in --root must not delete a folder).
-    if not root.is_dir() or not ((root / "meta" / "info.json").is_file() or not any(root.iterdir())):
-        raise FileExistsError(f"{root} exists and is not a LeRobot dataset; refusing to overwrite it")
-
-
 def _record_into(
     tmp: Path,
     task: TaskSpec,
@@ -262,7 +130,7 @@ def _record_into(
     def done() -> bool:
         return len(kept) >= n_episodes if n_transitions is None else frames >= n_transitions
 
-    with _new_dataset(tmp, task, repo_id) as dataset:
+    with new_dataset(tmp, task, repo_id) as dataset:
         while not done():
             if n_transitions is not None and attempts - len(kept) > max(n_episodes, len(kept)):
                 raise ExpertFailedError(
@@ -284,86 +152,8 @@ def _record_into(
             frames += len(episode)
             kept.append(episode)
             # Only kept episodes reach the writer, so no episode buffer is ever discarded.
-            _add_episode(dataset, task, episode)
+            add_episode(dataset, task, episode)
     return kept, attempts
-
-
-@contextmanager
-def _new_dataset(tmp: Path, task: TaskSpec, repo_id: str, transitions: bool = False) -> Iterator[Any]:
-    """A new LeRobotDataset at `tmp` for writing episodes, finalized on every exit.
-
-    On failure the parquet writers are closed before the caller deletes the folder: otherwise
-    a later garbage-collected finalize() would recreate files inside it.
-    """
-    dataset = _create_dataset(tmp, task, repo_id, transitions)
-    try:
-        with _quiet_datasets():
-            yield dataset
-    except BaseException:
-        with suppress(Exception):
-            dataset.finalize()
-        raise
-    dataset.finalize()
-    if task.is_image:
-        from lerobot_drail.data.images import remove_empty_image_dirs
-
-        remove_empty_image_dirs(tmp)
-
-
-def _create_dataset(tmp: Path, task: TaskSpec, repo_id: str, transitions: bool = False) -> Any:
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    return LeRobotDataset.create(
-        repo_id,
-        fps=int(task.fps),
-        features=dataset_features(task, transitions),
-        root=tmp,
-        robot_type=task.robot_type,
-        use_videos=False,
-    )
-
-
-def _add_episode(dataset: Any, task: TaskSpec, episode: Episode) -> None:
-    if task.is_image:
-        from lerobot_drail.data.images import IMAGE_KEY, to_pil
-
-        obs_frames = [{IMAGE_KEY: to_pil(obs)} for obs in episode.obs]
-    else:
-        obs_frames = [{"observation.state": obs} for obs in episode.obs]
-    transition = NEXT_OBS_KEY in dataset.features
-    for t in range(len(episode)):
-        last = t == len(episode) - 1
-        extra = (
-            {NEXT_OBS_KEY: episode.next_obs[t], "next.truncated": episode.truncated[t : t + 1]}
-            if transition
-            else {}
-        )
-        dataset.add_frame(
-            {
-                **obs_frames[t],
-                "action": episode.actions[t],
-                "next.reward": episode.rewards[t : t + 1],
-                "next.done": np.array([last]),
-                "next.success": episode.success[t : t + 1],
-                **extra,
-                "task": task.description,
-            }
-        )
-    dataset.save_episode()
-
-
-@contextmanager
-def _quiet_datasets() -> Iterator[None]:
-    """Hides the progress bar of the `datasets.map` that every save_episode() runs."""
-    import datasets
-
-    enabled = datasets.is_progress_bar_enabled()
-    datasets.disable_progress_bars()
-    try:
-        yield
-    finally:
-        if enabled:
-            datasets.enable_progress_bars()
 
 
 def keeps_episode(task: TaskSpec, episode: Episode) -> bool:
@@ -414,161 +204,3 @@ def rollout(task: TaskSpec, env: Any, expert: Any, seed: int) -> Episode:
             f"produced {episode.obs.shape[1:]}/{episode.actions.shape[1]}"
         )
     return episode
-
-
-def _replace(tmp: Path, root: Path) -> None:
-    """Atomically moves the finished dataset `tmp` onto `root` (replacing an old one)."""
-    if not root.exists():
-        tmp.rename(root)
-        return
-    old = root.parent / f".{root.name}.old-{os.getpid()}-{time.monotonic_ns()}"
-    root.rename(old)
-    try:
-        tmp.rename(root)
-    except BaseException:
-        old.rename(root)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
-
-
-# --- dataset card ---------------------------------------------------------------------------
-
-_DYNAMIC_CARD_KEYS = {
-    "n_episodes",
-    "n_frames",
-    "attempts",
-    "expert_success_rate",
-    "expert_success_percent",
-    "mean_episode_length",
-    "episode_returns",
-    "date",
-}
-
-_FALLBACK_CARD = """---
-license: apache-2.0
-task_categories:
-- robotics
-tags:
-- LeRobot
-- drail
-- imitation-learning
----
-
-# {repo_id}
-
-Scripted-expert demonstrations for the `{task}` task of `lerobot_drail`
-({description}), recorded with LeRobot {lerobot_version} on {date}.
-
-- Episodes: {n_episodes} successful of {attempts} attempts (expert success rate {expert_success_rate})
-- Frames: {n_frames} at {fps} fps; horizon {horizon}
-- `observation.state` ({obs_dim}): {obs_names}
-- `action` ({action_dim}): {action_names}
-
-Regenerate with:
-
-```bash
-{command}
-```
-"""
-
-
-def _card_template(task: TaskSpec) -> str:
-    if task.dataset_card is None:
-        return _FALLBACK_CARD
-    path = cards_dir() / task.dataset_card
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"dataset card template {path} for task {task.name!r} is missing (expected in the repository's "
-            "datasets_cards/ folder; is lerobot_drail installed in editable mode from the repository?)"
-        )
-    return path.read_text()
-
-
-def fill_card(template: str, values: dict[str, Any], task: TaskSpec) -> str:
-    """`template` (a datasets_cards/ file) with its placeholders filled from `values`."""
-    _check_placeholders(template, set(values), task)
-    return template.format_map(values)
-
-
-def _check_placeholders(template: str, known: set[str], task: TaskSpec) -> None:
-    fields = {
-        name.split(".")[0].split("[")[0] for _, name, _, _ in string.Formatter().parse(template) if name
-    }
-    unknown = sorted(fields - known)
-    if unknown:
-        raise ValueError(
-            f"dataset card template for task {task.name!r} uses unknown placeholders {unknown}; "
-            f"known: {sorted(known)}"
-        )
-
-
-def task_card_values(task: TaskSpec, repo_id: str) -> dict[str, Any]:
-    """The card placeholders every dataset of `task` shares, recorded or converted."""
-    return {
-        "repo_id": repo_id,
-        "task": task.name,
-        "description": task.description,
-        "gym_id": task.gym_id,
-        "robot_type": task.robot_type,
-        "fps": task.fps,
-        "horizon": task.horizon,
-        "obs_dim": task.obs_dim,
-        "action_dim": task.action_dim,
-        "obs_names": ", ".join(task.obs_names),
-        "action_names": ", ".join(task.action_names),
-    }
-
-
-def _static_card_values(
-    task: TaskSpec,
-    env: Any,
-    expert: Any,
-    repo_id: str,
-    n_episodes: int,
-    seed: int,
-    env_options: dict[str, Any],
-    expert_kwargs: dict | None,
-    n_transitions: int | None = None,
-) -> dict[str, Any]:
-    from importlib.metadata import version
-
-    start_cells = getattr(env.unwrapped, "start_cells", None)
-    goal_cells = getattr(env.unwrapped, "goal_cells", None)
-    action_noise = getattr(expert, "action_noise", (expert_kwargs or {}).get("action_noise"))
-    command = [
-        f"lerobot-drail-convert --task={task.name}",
-        f"--repo_id={repo_id}",
-        f"--n_episodes={n_episodes}" if n_transitions is None else f"--n_transitions={n_transitions}",
-        f"--seed={seed}",
-    ]
-    if "coverage" in env_options:
-        command.append(f"--coverage={env_options['coverage']}")
-    if "noise" in env_options:
-        command.append(f"--noise={env_options['noise']}")
-    if action_noise is not None:
-        command.append(f"--action_noise={action_noise}")
-    if task.demo_min_return is not None:
-        command.append(f"--min_return={task.demo_min_return:g}")
-    return {
-        **task_card_values(task, repo_id),
-        "seed": seed,
-        "options": ", ".join(f"{k}={v}" for k, v in env_options.items()) or "none",
-        "coverage": env_options.get("coverage", "n/a"),
-        "noise": env_options.get("noise", "n/a"),
-        "start_cells": _cell_list(start_cells),
-        "goal_cells": _cell_list(goal_cells),
-        "n_coverage_cells": len(start_cells) if start_cells is not None else "n/a",
-        "demo_length_bounds": (
-            "{} < length < {}".format(*task.demo_length_bounds) if task.demo_length_bounds else "n/a"
-        ),
-        "action_noise": action_noise if action_noise is not None else "n/a",
-        "expert_summary": getattr(expert, "summary", "n/a"),
-        "demo_min_return": f"{task.demo_min_return:g}" if task.demo_min_return is not None else "n/a",
-        "command": " ".join(command),
-        "lerobot_version": version("lerobot"),
-        "codebase_version": CODEBASE_VERSION,
-    }
-
-
-def _cell_list(cells: list[tuple[int, int]] | None) -> str:
-    return ", ".join(f"({i}, {j})" for i, j in sorted(cells)) if cells is not None else "n/a"

@@ -213,7 +213,7 @@ def write_scored_copy(
     from lerobot.datasets.compute_stats import get_feature_stats
     from lerobot.datasets.dataset_tools import add_features
 
-    from lerobot_drail.data.record import write_atomically
+    from lerobot_drail.data.writer import write_atomically
 
     feature = {"dtype": "float32", "shape": (1,), "names": None}
 
@@ -250,7 +250,7 @@ def card_section(
 def score(cfg: ScoreCommandConfig) -> None:
     """Scores the dataset of `cfg` and writes the scored copy."""
     import lerobot_drail  # noqa: F401  (registers the reward model types)
-    from lerobot_drail.data.record import check_destination
+    from lerobot_drail.data.writer import check_destination
     from lerobot_drail.rewards.scoring import make_adversarial_frame_scorer
 
     validate(cfg)
