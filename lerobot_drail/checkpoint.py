@@ -1,14 +1,22 @@
-"""Run folders in LeRobot's layout, written atomically.
+"""Run folders in LeRobot's layout: the one module that writes and reads them.
 
 ```
+<run>/metrics.jsonl                                   one JSON record per logged iteration / epoch
 <run>/checkpoints/<env_steps:09d>/pretrained_model/   policy (config.json, model.safetensors, processors,
                                                      train_config.json, training_summary.json)
 <run>/checkpoints/<env_steps:09d>/reward_model/       reward model (config.json, model.safetensors)
 <run>/checkpoints/<env_steps:09d>/training_state/     optimizers, RNG, env and loop state
+<run>/checkpoints/<env_steps:09d>/eval_info.json      the final evaluation (lerobot_drail.eval_schema)
 <run>/checkpoints/last -> <env_steps:09d>
 ```
-A checkpoint is assembled in a hidden temporary folder and renamed into place, and `last` is
-swapped with an atomic rename, so an interrupted write never leaves a corrupt `last`.
+The folder names are LeRobot's (`lerobot.utils.constants`). A checkpoint is assembled in a
+hidden temporary folder and renamed into place, and `last` is swapped with an atomic rename, so
+an interrupted write never leaves a corrupt `last`.
+
+Reading: `resolve_checkpoint` turns any form of a checkpoint folder (a run, `last`, a step, a
+`pretrained_model` folder, a published repo) into a `Checkpoint`; `find_checkpoint` also accepts
+hub repo ids; `load_policy` loads the policy and its processors from it, and `check_policy_task`
+checks that it fits a task.
 """
 
 from __future__ import annotations
@@ -20,14 +28,29 @@ import shlex
 import shutil
 import sys
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import draccus
 import torch
+from huggingface_hub.constants import CONFIG_NAME, SAFETENSORS_SINGLE_FILE
 from lerobot.optim.optimizers import load_optimizer_state, save_optimizer_state
 from lerobot.policies.factory import make_pre_post_processors
 from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import (
+    ACTION,
+    CHECKPOINTS_DIR,
+    LAST_CHECKPOINT_LINK,
+    OBS_IMAGE,
+    OBS_STATE,
+    POLICY_POSTPROCESSOR_DEFAULT_NAME,
+    POLICY_PREPROCESSOR_DEFAULT_NAME,
+    PRETRAINED_MODEL_DIR,
+    RNG_STATE,
+    TRAIN_CONFIG_NAME,
+    TRAINING_STATE_DIR,
+)
 from lerobot.utils.random_utils import load_rng_state, save_rng_state
 from safetensors.torch import load_file, save_file
 
@@ -37,21 +60,30 @@ from lerobot_drail.files import (
     check_folder,
     check_safetensors,
     dangling_link_error,
+    one_line,
     read_json,
     write_json_atomic,
     write_text_atomic,
 )
+from lerobot_drail.repos import resolve_pretrained
+
+if TYPE_CHECKING:
+    from lerobot_drail.tasks.registry import TaskSpec
 
 logger = logging.getLogger(__name__)
 
-PRETRAINED_MODEL = "pretrained_model"
-REWARD_MODEL = "reward_model"
-TRAINING_STATE = "training_state"
-TRAIN_CONFIG = "train_config.json"
+REWARD_MODEL_DIR = "reward_model"
 TRAINING_SUMMARY = "training_summary.json"
+EVAL_INFO = "eval_info.json"
+LOOP_TENSORS = "loop_tensors.safetensors"
+LOOP_STATE = "loop_state.json"
+
+
+# --- writing ----------------------------------------------------------------------------------
 
 
 def checkpoint_name(env_steps: int) -> str:
+    """The folder name of the checkpoint at `env_steps` (zero-padded, so names sort by step)."""
     return f"{env_steps:09d}"
 
 
@@ -86,7 +118,7 @@ def save_checkpoint(
     `dataset_stats` go to the policy's saved processors (see `save_policy`); `extra_json`
     maps file names to data written as JSON into the checkpoint folder (the final
     checkpoint's `eval_info.json`), so they appear with it, never after it."""
-    root = run_dir / "checkpoints"
+    root = run_dir / CHECKPOINTS_DIR
     root.mkdir(parents=True, exist_ok=True)
     name = checkpoint_name(env_steps)
     tmp = root / f".tmp-{name}"
@@ -112,7 +144,7 @@ def save_checkpoint(
     if link_tmp.is_symlink() or link_tmp.exists():
         link_tmp.unlink()
     link_tmp.symlink_to(name)
-    os.replace(link_tmp, root / "last")
+    os.replace(link_tmp, root / LAST_CHECKPOINT_LINK)
     return final
 
 
@@ -127,26 +159,29 @@ def _write_checkpoint(
     state: dict[str, Any],
     dataset_stats: dict[str, Any] | None = None,
 ) -> None:
-    pretrained = tmp / PRETRAINED_MODEL
+    pretrained = tmp / PRETRAINED_MODEL_DIR
     save_policy(policy, pretrained, dataset_stats)
-    with open(pretrained / TRAIN_CONFIG, "w") as f, draccus.config_type("json"):
+    with open(pretrained / TRAIN_CONFIG_NAME, "w") as f, draccus.config_type("json"):
         draccus.dump(train_config, f, indent=2)
     (pretrained / TRAINING_SUMMARY).write_text(json.dumps(summary, indent=2))
     if reward_model is not None:
-        reward_model.save_pretrained(tmp / REWARD_MODEL)
-    training_state = tmp / TRAINING_STATE
+        reward_model.save_pretrained(tmp / REWARD_MODEL_DIR)
+    training_state = tmp / TRAINING_STATE_DIR
     training_state.mkdir()
     save_optimizer_state(optimizers, training_state)
     save_rng_state(training_state)
     save_file(
-        {k: v.contiguous() for k, v in tensors.items()}, str(training_state / "loop_tensors.safetensors")
+        {k: v.contiguous() for k, v in tensors.items()}, str(training_state / LOOP_TENSORS)
     )
-    (training_state / "loop_state.json").write_text(json.dumps(state))
+    (training_state / LOOP_STATE).write_text(json.dumps(state))
+
+
+# --- a run's checkpoints, resuming ------------------------------------------------------------
 
 
 def checkpoints_in(run_dir: Path) -> list[Path]:
     """The run's complete checkpoints (`checkpoints/<env_steps:09d>`), oldest first."""
-    root = run_dir / "checkpoints"
+    root = run_dir / CHECKPOINTS_DIR
     if not root.is_dir():
         return []
     return sorted(p for p in root.iterdir() if p.name.isdigit() and p.is_dir() and not p.is_symlink())
@@ -156,7 +191,7 @@ def last_checkpoint(run_dir: Path) -> Path | None:
     """The checkpoint `checkpoints/last` points to; without a `last` link (a run killed
     between renaming its first checkpoint into place and linking it) the newest complete one.
     A `last` that points to a missing folder is a `CorruptFileError` that lists the others."""
-    last = run_dir / "checkpoints" / "last"
+    last = run_dir / CHECKPOINTS_DIR / LAST_CHECKPOINT_LINK
     if last.is_symlink() and not last.exists():
         raise dangling_link_error(last)
     if last.exists():
@@ -191,7 +226,7 @@ def clean_checkpoint_leftovers(run_dir: Path) -> None:
     """Remove the half-written checkpoints (`.tmp-*`) and `last` links (`.last-*`) that a
     killed run left behind, and put back a checkpoint set aside for its replacement
     (`.old-<name>-*`) where the replacement never arrived; call under the run folder's lock."""
-    root = run_dir / "checkpoints"
+    root = run_dir / CHECKPOINTS_DIR
     for old in root.glob(".old-*"):
         original = root / old.name.removeprefix(".old-").split("-")[0]
         if not original.exists():
@@ -236,16 +271,16 @@ def check_resume_checkpoint(checkpoint: Path, optimizers: list[str], reward_mode
     """Every file a resume reads is present and readable (`CorruptFileError` otherwise),
     checked before anything is loaded."""
     required = [
-        f"{PRETRAINED_MODEL}/config.json",
-        f"{PRETRAINED_MODEL}/model.safetensors",
-        f"{PRETRAINED_MODEL}/{TRAIN_CONFIG}",
-        f"{TRAINING_STATE}/rng_state.safetensors",
-        f"{TRAINING_STATE}/loop_tensors.safetensors",
-        f"{TRAINING_STATE}/loop_state.json",
-        *(f"{TRAINING_STATE}/{name}" for name in optimizers),
+        f"{PRETRAINED_MODEL_DIR}/{CONFIG_NAME}",
+        f"{PRETRAINED_MODEL_DIR}/{SAFETENSORS_SINGLE_FILE}",
+        f"{PRETRAINED_MODEL_DIR}/{TRAIN_CONFIG_NAME}",
+        f"{TRAINING_STATE_DIR}/{RNG_STATE}",
+        f"{TRAINING_STATE_DIR}/{LOOP_TENSORS}",
+        f"{TRAINING_STATE_DIR}/{LOOP_STATE}",
+        *(f"{TRAINING_STATE_DIR}/{name}" for name in optimizers),
     ]
     if reward_model:
-        required += [f"{REWARD_MODEL}/config.json", f"{REWARD_MODEL}/model.safetensors"]
+        required += [f"{REWARD_MODEL_DIR}/{CONFIG_NAME}", f"{REWARD_MODEL_DIR}/{SAFETENSORS_SINGLE_FILE}"]
     check_folder(checkpoint, tuple(required))
 
 
@@ -273,7 +308,7 @@ def check_same_config(checkpoint: Path, train_config: Any) -> None:
     (another task, method, architecture or hyperparameter), except for `RESUMABLE_CHANGES`.
     A field that one side lacks altogether (a checkpoint older than the field) is not compared.
     Call it once the trainer has filled the config's derived fields (feature shapes)."""
-    path = checkpoint / PRETRAINED_MODEL / TRAIN_CONFIG
+    path = checkpoint / PRETRAINED_MODEL_DIR / TRAIN_CONFIG_NAME
     saved = _flatten(read_json(path))
     ours = _flatten(json.loads(json.dumps(draccus.encode(train_config))))
     unset = "<unset>"
@@ -317,11 +352,11 @@ def resolve_init_checkpoint(path: Path) -> tuple[Path, Path | None]:
     """The pretrained_model folder and, where present, the training_state folder of `path`,
     a checkpoint folder or a pretrained_model folder (see `TrainConfig.init_from`)."""
     path = path.resolve()
-    if (path / PRETRAINED_MODEL).is_dir():
-        path = path / PRETRAINED_MODEL
-    if not (path / "model.safetensors").is_file():
+    if (path / PRETRAINED_MODEL_DIR).is_dir():
+        path = path / PRETRAINED_MODEL_DIR
+    if not (path / SAFETENSORS_SINGLE_FILE).is_file():
         raise FileNotFoundError(f"init_from={path} is neither a checkpoint nor a pretrained_model folder")
-    training_state = path.parent / TRAINING_STATE if path.name == PRETRAINED_MODEL else None
+    training_state = path.parent / TRAINING_STATE_DIR if path.name == PRETRAINED_MODEL_DIR else None
     return path, training_state if training_state is not None and training_state.is_dir() else None
 
 
@@ -332,13 +367,13 @@ def load_weights_into(model: torch.nn.Module, folder: Path) -> None:
         model.load_state_dict(type(model).from_pretrained(folder).state_dict())
     except RuntimeError as e:
         raise CorruptFileError(
-            f"the weights in {folder} do not fit its config.json or this run's model: {' '.join(str(e).split())[:300]}"
+            f"the weights in {folder} do not fit its config.json or this run's model: {one_line(e)[:300]}"
         ) from None
 
 
 def load_loop_tensors(training_state: Path) -> dict[str, torch.Tensor]:
     """The training loop's tensors saved in a `training_state` folder."""
-    path = training_state / "loop_tensors.safetensors"
+    path = training_state / LOOP_TENSORS
     check_safetensors(path)
     return load_file(str(path))
 
@@ -348,8 +383,8 @@ def load_training_state(
 ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """Restore optimizers and RNG in place; return the loop's tensors and JSON state (which
     must hold `keys`)."""
-    training_state = checkpoint / TRAINING_STATE
-    state_path = training_state / "loop_state.json"
+    training_state = checkpoint / TRAINING_STATE_DIR
+    state_path = training_state / LOOP_STATE
     state = read_json(state_path)
     missing = [k for k in keys if not isinstance(state, dict) or k not in state]
     if missing:
@@ -360,10 +395,13 @@ def load_training_state(
         load_optimizer_state(optimizers, training_state)
     except (ValueError, KeyError, RuntimeError) as e:
         raise CorruptFileError(
-            f"the optimizer state in {training_state} does not fit this run's model: {' '.join(str(e).split())}"
+            f"the optimizer state in {training_state} does not fit this run's model: {one_line(e)}"
         ) from None
     load_rng_state(training_state)
     return load_loop_tensors(training_state), state
+
+
+# --- metrics log ------------------------------------------------------------------------------
 
 
 class MetricsLog:
@@ -423,6 +461,9 @@ def reproducible_metrics(path: Path, key: str = "env_steps") -> list[dict[str, A
     ]
 
 
+# --- training summary -------------------------------------------------------------------------
+
+
 def summary_base(
     cfg: Any, task_name: str, n_episodes: int | None, n_transitions: int | None
 ) -> dict[str, Any]:
@@ -447,3 +488,191 @@ def summary_base(
         "command": "lerobot-drail-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
         "lerobot_drail_version": lerobot_drail.__version__,
     }
+
+
+def read_training_summary(pretrained_dir: str | Path) -> dict[str, Any]:
+    """`training_summary.json` of a checkpoint ({} if absent)."""
+    return _read_json_object(Path(pretrained_dir) / TRAINING_SUMMARY) or {}
+
+
+def recorded_task(pretrained_dir: str | Path) -> str | None:
+    """The task a checkpoint was trained on, from training_summary.json or train_config.json."""
+    for name in (TRAINING_SUMMARY, TRAIN_CONFIG_NAME):
+        data = _read_json_object(Path(pretrained_dir) / name) or {}
+        task = data.get("task")
+        if isinstance(task, dict):  # a nested task config
+            task = task.get("name")
+        if isinstance(task, str) and task:
+            return task
+    return None
+
+
+def _read_json_object(path: Path) -> dict[str, Any] | None:
+    """A JSON object file of a checkpoint (None if absent; `CorruptFileError` if invalid)."""
+    if not path.is_file():
+        return None
+    data = read_json(path)
+    return data if isinstance(data, dict) else None
+
+
+# --- reading a checkpoint ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """The parts of one checkpoint.
+
+    `step_dir` is `<run>/checkpoints/<step>` (None for a bare `pretrained_model` folder or a
+    published repo); `pretrained_dir` holds config.json + model.safetensors.
+    """
+
+    pretrained_dir: Path
+    step_dir: Path | None
+    reward_dir: Path | None
+
+    @property
+    def folder(self) -> Path:
+        """`step_dir` for a run checkpoint, else the folder holding config.json."""
+        return self.step_dir or self.pretrained_dir
+
+    @property
+    def eval_info_path(self) -> Path:
+        """Where the eval command leaves `eval_info.json` for the push command."""
+        return self.folder / EVAL_INFO
+
+    @property
+    def is_run_checkpoint(self) -> bool:
+        return self.step_dir is not None
+
+
+def resolve_checkpoint(path: str | Path) -> Checkpoint:
+    """Accepts `<run>`, `<run>/checkpoints/last`, `.../<step>`, `.../<step>/pretrained_model` or
+    any folder with a config.json (e.g. a published repo)."""
+    path = Path(path).expanduser()
+    if path.is_symlink() and not path.exists():
+        raise dangling_link_error(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    if not path.is_dir():
+        raise NotADirectoryError(f"checkpoint {path} is not a folder")
+    path = path.resolve()  # follows the `last` symlink
+    last = path / CHECKPOINTS_DIR / LAST_CHECKPOINT_LINK
+    if last.is_symlink() and not last.exists():
+        raise dangling_link_error(last)
+    for cand in (path, path / PRETRAINED_MODEL_DIR, last / PRETRAINED_MODEL_DIR):
+        if (cand / CONFIG_NAME).is_file():
+            pretrained = cand.resolve()
+            break
+    else:
+        raise FileNotFoundError(
+            f"{path} is not a checkpoint: no {CONFIG_NAME} in it, in {PRETRAINED_MODEL_DIR}/ or in "
+            f"{CHECKPOINTS_DIR}/{LAST_CHECKPOINT_LINK}/{PRETRAINED_MODEL_DIR}/"
+        )
+    if pretrained.name == PRETRAINED_MODEL_DIR:
+        step_dir = pretrained.parent
+        reward = step_dir / REWARD_MODEL_DIR
+        return Checkpoint(pretrained, step_dir, reward if reward.is_dir() else None)
+    reward = pretrained / REWARD_MODEL_DIR
+    return Checkpoint(pretrained, None, reward if reward.is_dir() else None)
+
+
+def find_checkpoint(path_or_id: str | Path, hub_dir: str | Path | None = None) -> Checkpoint:
+    """The checkpoint a policy reference names: a checkpoint folder in any form that
+    `resolve_checkpoint` accepts, a local-hub repo id or a Hugging Face Hub repo id
+    (`lerobot_drail.repos.resolve_pretrained`)."""
+    return resolve_checkpoint(resolve_pretrained(path_or_id, hub_dir=hub_dir))
+
+
+def load_policy(
+    checkpoint: Checkpoint | str | Path, device: str = "cpu", hub_dir: str | Path | None = None
+) -> tuple[Any, Any, Any, Path]:
+    """Loads a policy and its processors.
+
+    `checkpoint`: a resolved `Checkpoint`, or a reference that `find_checkpoint` resolves (a
+    run folder, `<run>/checkpoints/last`, `.../<step>`, `.../pretrained_model`, a local-hub repo
+    id or a Hugging Face Hub repo id). Returns `(policy, preprocessor, postprocessor,
+    checkpoint_dir)` where `checkpoint_dir` is `Checkpoint.folder`. The policy is in eval mode
+    on `device`.
+    """
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies.factory import get_policy_class
+    from lerobot.utils.device_utils import is_torch_device_available
+
+    if not is_torch_device_available(device):
+        raise ValueError(f"device {device!r} is not available on this machine")
+    ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else find_checkpoint(checkpoint, hub_dir)
+    folder = ckpt.pretrained_dir
+    if not (folder / SAFETENSORS_SINGLE_FILE).is_file():
+        raise FileNotFoundError(f"{folder} has a {CONFIG_NAME} but no {SAFETENSORS_SINGLE_FILE}")
+    check_folder(folder)  # truncated weights, invalid JSON: one clear error before loading
+    try:
+        config = PreTrainedConfig.from_pretrained(folder)
+    except Exception as e:  # draccus/JSON errors, unknown policy type
+        raise ValueError(f"cannot read the policy config {folder / CONFIG_NAME}: {one_line(e)}") from e
+    config.device = device
+    policy_cls = get_policy_class(config.type)
+    try:
+        policy = policy_cls.from_pretrained(folder, config=config, strict=True)
+    except RuntimeError as e:  # missing / unexpected / mis-shaped weights
+        raise ValueError(f"the weights in {folder} do not match its {CONFIG_NAME}: {one_line(e)}") from e
+    policy.to(device)
+    policy.eval()
+
+    preprocessor_file = folder / f"{POLICY_PREPROCESSOR_DEFAULT_NAME}.json"
+    if preprocessor_file.is_file() and (folder / f"{POLICY_POSTPROCESSOR_DEFAULT_NAME}.json").is_file():
+        overrides = {}
+        if _has_step(preprocessor_file, "device_processor"):
+            overrides = {"device_processor": {"device": device}}
+        preprocessor, postprocessor = make_pre_post_processors(
+            config, pretrained_path=str(folder), preprocessor_overrides=overrides
+        )
+    else:
+        logger.warning("%s has no saved processors; using fresh ones (no dataset statistics)", folder)
+        preprocessor, postprocessor = make_pre_post_processors(config)
+    return policy, preprocessor, postprocessor, ckpt.folder
+
+
+def _has_step(pipeline_json: Path, registry_name: str) -> bool:
+    try:
+        steps = json.loads(pipeline_json.read_text()).get("steps", [])
+    except (OSError, ValueError):
+        return False
+    return any(isinstance(s, dict) and s.get("registry_name") == registry_name for s in steps)
+
+
+def policy_dims(policy_or_config: Any) -> tuple[int | None, int | None]:
+    """(observation.state dim, action dim) of a policy or its config (None if unknown)."""
+    config = getattr(policy_or_config, "config", policy_or_config)
+    inputs = getattr(config, "input_features", {}) or {}
+    outputs = getattr(config, "output_features", {}) or {}
+    obs = inputs.get(OBS_STATE)
+    act = outputs.get(ACTION)
+    return (None if obs is None else int(obs.shape[0]), None if act is None else int(act.shape[0]))
+
+
+def check_policy_task(
+    policy: Any, task: TaskSpec, checkpoint: str | Path, trained_task: str | None = None
+) -> None:
+    """Raises ValueError if the policy's input/output dims do not fit `task`."""
+    obs_dim, act_dim = policy_dims(policy)
+    origin = f"task {trained_task}" if trained_task else "another task"
+    config = getattr(policy, "config", policy)
+    image = (getattr(config, "input_features", {}) or {}).get(OBS_IMAGE)
+    image_shape = None if image is None else tuple(image.shape)
+    expected_image = None if task.image_shape is None else tuple(task.image_shape)
+    if image_shape != expected_image and (image_shape is not None or obs_dim is not None):
+        mine = f"image observations {image_shape}" if image_shape else f"obs dim {obs_dim}"
+        theirs = f"image observations {expected_image}" if expected_image else f"obs dim {task.obs_dim}"
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained for {origin} ({mine}); task {task.name} expects {theirs}"
+        )
+    if obs_dim is not None and obs_dim != task.obs_dim:
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained for {origin} (obs dim {obs_dim}); "
+            f"task {task.name} expects obs dim {task.obs_dim}"
+        )
+    if act_dim is not None and act_dim != task.action_dim:
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained for {origin} (action dim {act_dim}); "
+            f"task {task.name} expects action dim {task.action_dim}"
+        )

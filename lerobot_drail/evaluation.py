@@ -4,14 +4,12 @@
 batched `policy.select_action` call per step. Episode `i` always uses env seed `seed + i`, so
 per-episode results do not depend on `n_envs` for a deterministic policy. (A stochastic policy
 draws its noise from torch's global generator, seeded with `seed` inside an isolated RNG scope,
-so results are reproducible for a given `(seed, n_envs)`.)
-
-`load_policy` loads a checkpoint folder, a local-hub repo or a Hugging Face Hub repo.
+so results are reproducible for a given `(seed, n_envs)`.) A checkpoint to evaluate is loaded
+with `lerobot_drail.checkpoint.load_policy`.
 """
 
 from __future__ import annotations
 
-import logging
 import os
 import time
 from dataclasses import dataclass
@@ -20,127 +18,10 @@ from typing import Any
 
 import numpy as np
 import torch
+from lerobot.utils.constants import OBS_IMAGE, OBS_STATE
 from torch import nn
 
-from lerobot_drail.files import check_folder
-from lerobot_drail.hub import Checkpoint, recorded_task, resolve_checkpoint, resolve_pretrained
 from lerobot_drail.tasks.registry import TaskSpec
-
-logger = logging.getLogger(__name__)
-
-OBS_STATE = "observation.state"
-OBS_IMAGE = "observation.image"
-ACTION = "action"
-
-
-# --- loading ------------------------------------------------------------------------------------
-
-
-def load_policy(
-    path_or_id: str | Path, device: str = "cpu", hub_dir: str | Path | None = None
-) -> tuple[Any, Any, Any, Path]:
-    """Loads a policy and its processors.
-
-    `path_or_id`: a run folder, `<run>/checkpoints/last`, `.../<step>`, `.../pretrained_model`,
-    a local-hub repo id or a Hugging Face Hub repo id.
-    Returns `(policy, preprocessor, postprocessor, checkpoint_dir)` where `checkpoint_dir` is
-    `<run>/checkpoints/<step>` for a run checkpoint, else the folder holding config.json.
-    The policy is in eval mode on `device`.
-    """
-    from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
-    from lerobot.utils.device_utils import is_torch_device_available
-
-    if not is_torch_device_available(device):
-        raise ValueError(f"device {device!r} is not available on this machine")
-    ckpt = resolve_checkpoint(resolve_pretrained(path_or_id, hub_dir=hub_dir))
-    folder = ckpt.pretrained_dir
-    if not (folder / "model.safetensors").is_file():
-        raise FileNotFoundError(f"{folder} has a config.json but no model.safetensors")
-    check_folder(folder)  # truncated weights, invalid JSON: one clear error before loading
-    try:
-        config = PreTrainedConfig.from_pretrained(folder)
-    except Exception as e:  # draccus/JSON errors, unknown policy type
-        raise ValueError(f"cannot read the policy config {folder / 'config.json'}: {_one_line(e)}") from e
-    config.device = device
-    policy_cls = get_policy_class(config.type)
-    try:
-        policy = policy_cls.from_pretrained(folder, config=config, strict=True)
-    except RuntimeError as e:  # missing / unexpected / mis-shaped weights
-        raise ValueError(f"the weights in {folder} do not match its config.json: {_one_line(e)}") from e
-    policy.to(device)
-    policy.eval()
-
-    if (folder / "policy_preprocessor.json").is_file() and (folder / "policy_postprocessor.json").is_file():
-        overrides = {}
-        if _has_step(folder / "policy_preprocessor.json", "device_processor"):
-            overrides = {"device_processor": {"device": device}}
-        preprocessor, postprocessor = make_pre_post_processors(
-            config, pretrained_path=str(folder), preprocessor_overrides=overrides
-        )
-    else:
-        logger.warning("%s has no saved processors; using fresh ones (no dataset statistics)", folder)
-        preprocessor, postprocessor = make_pre_post_processors(config)
-    return policy, preprocessor, postprocessor, ckpt.step_dir or folder
-
-
-def _has_step(pipeline_json: Path, registry_name: str) -> bool:
-    import json
-
-    try:
-        steps = json.loads(pipeline_json.read_text()).get("steps", [])
-    except (OSError, ValueError):
-        return False
-    return any(isinstance(s, dict) and s.get("registry_name") == registry_name for s in steps)
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join((str(exc) or type(exc).__name__).split())
-
-
-def policy_dims(policy_or_config: Any) -> tuple[int | None, int | None]:
-    """(observation.state dim, action dim) of a policy or its config (None if unknown)."""
-    config = getattr(policy_or_config, "config", policy_or_config)
-    inputs = getattr(config, "input_features", {}) or {}
-    outputs = getattr(config, "output_features", {}) or {}
-    obs = inputs.get(OBS_STATE)
-    act = outputs.get(ACTION)
-    return (None if obs is None else int(obs.shape[0]), None if act is None else int(act.shape[0]))
-
-
-def check_policy_task(
-    policy: Any, task: TaskSpec, checkpoint: str | Path, trained_task: str | None = None
-) -> None:
-    """Raises ValueError if the policy's input/output dims do not fit `task`."""
-    obs_dim, act_dim = policy_dims(policy)
-    origin = f"task {trained_task}" if trained_task else "another task"
-    config = getattr(policy, "config", policy)
-    image = (getattr(config, "input_features", {}) or {}).get(OBS_IMAGE)
-    image_shape = None if image is None else tuple(image.shape)
-    expected_image = None if task.image_shape is None else tuple(task.image_shape)
-    if image_shape != expected_image and (image_shape is not None or obs_dim is not None):
-        mine = f"image observations {image_shape}" if image_shape else f"obs dim {obs_dim}"
-        theirs = f"image observations {expected_image}" if expected_image else f"obs dim {task.obs_dim}"
-        raise ValueError(
-            f"checkpoint {checkpoint} was trained for {origin} ({mine}); task {task.name} expects {theirs}"
-        )
-    if obs_dim is not None and obs_dim != task.obs_dim:
-        raise ValueError(
-            f"checkpoint {checkpoint} was trained for {origin} (obs dim {obs_dim}); "
-            f"task {task.name} expects obs dim {task.obs_dim}"
-        )
-    if act_dim is not None and act_dim != task.action_dim:
-        raise ValueError(
-            f"checkpoint {checkpoint} was trained for {origin} (action dim {act_dim}); "
-            f"task {task.name} expects action dim {task.action_dim}"
-        )
-
-
-def checkpoint_task(checkpoint: Checkpoint | str | Path) -> str | None:
-    """The task recorded in a checkpoint (training_summary.json / train_config.json)."""
-    ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else resolve_checkpoint(checkpoint)
-    return recorded_task(ckpt.pretrained_dir)
-
 
 # --- video -------------------------------------------------------------------------------------
 

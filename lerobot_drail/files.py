@@ -20,6 +20,11 @@ class CorruptFileError(ValueError):
     """A file the commands wrote is unreadable: truncated, empty, invalid JSON, foreign."""
 
 
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line (its type name when it has none), for error messages."""
+    return " ".join((str(exc) or type(exc).__name__).split())
+
+
 def write_text_atomic(path: Path, text: str) -> None:
     """Write `path` via a temporary file in the same folder and an atomic rename."""
     path = Path(path)

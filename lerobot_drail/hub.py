@@ -1,12 +1,11 @@
-"""Publishing trained checkpoints: a local folder hub and the Hugging Face Hub.
+"""Publishing checkpoints and datasets on the local hub or the Hugging Face Hub.
 
-A published repo holds the policy's `pretrained_model/` files at its root (so
+A published model repo holds the policy's `pretrained_model/` files at its root (so
 `PPOPolicy.from_pretrained(<repo>)` and `lerobot-eval --policy.path=<repo>` work), the reward
-model under `reward_model/`, `eval_info.json` and a `README.md` model card.
-
-The local hub is a folder (default `~/.cache/lerobot_drail/hub`, or `$LEROBOT_DRAIL_HUB`) in
-which the model repo `user/name` lives at `<hub>/user/name/` and the dataset repo `user/name`
-at `<hub>/datasets/user/name/` (a LeRobotDataset folder with our card as README.md).
+model under `reward_model/`, `eval_info.json` and a `README.md` model card
+(`lerobot_drail.model_card`). A published dataset repo is a LeRobotDataset folder with our card
+as README.md. Where repos live on the local hub is `lerobot_drail.repos`; the checkpoint is read
+through `lerobot_drail.checkpoint`.
 """
 
 from __future__ import annotations
@@ -19,26 +18,29 @@ import shutil
 import tempfile
 import uuid
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from lerobot_drail import locks
-from lerobot_drail.files import dangling_link_error, read_json
+from lerobot_drail.checkpoint import (
+    EVAL_INFO,
+    REWARD_MODEL_DIR,
+    Checkpoint,
+    read_training_summary,
+    recorded_task,
+    resolve_checkpoint,
+)
+from lerobot_drail.files import one_line
+from lerobot_drail.model_card import render_model_card
+from lerobot_drail.repos import (
+    local_dataset_dir,
+    local_hub_dir,
+    local_repo_dir,
+    resolve_dataset_root,
+    validate_repo_id,
+)
 
-HUB_ENV_VAR = "LEROBOT_DRAIL_HUB"
-DEFAULT_HUB_DIR = Path("~/.cache/lerobot_drail/hub")
 HUBS = ("local", "hf")
-DATASETS_DIR = "datasets"  # dataset repos of the local hub live under <hub>/datasets/
-PRETRAINED_DIR = "pretrained_model"
-REWARD_DIR = "reward_model"
-EVAL_INFO = "eval_info.json"
-SUMMARY_FILE = "training_summary.json"
-TRAIN_CONFIG_FILE = "train_config.json"
-_REPO_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*/[A-Za-z0-9][A-Za-z0-9_.-]*$")
-# Owners that name a hub's own namespaces: on the local hub `datasets/x` would be the folder of
-# every dataset repo of owner x, on the Hugging Face Hub these prefixes select a repo type.
-RESERVED_OWNERS = ("datasets", "models", "spaces")
 
 
 class HubError(Exception):
@@ -47,124 +49,6 @@ class HubError(Exception):
 
 class HubUnreachableError(HubError, ConnectionError):
     """The Hugging Face Hub cannot be reached (offline mode, no network, bad endpoint)."""
-
-
-class PretrainedNotFoundError(FileNotFoundError):
-    """A policy reference is neither a folder, a local-hub repo nor a reachable Hub repo."""
-
-
-# --- checkpoint layout -----------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Checkpoint:
-    """The parts of one checkpoint.
-
-    `step_dir` is `<run>/checkpoints/<step>` (None for a bare `pretrained_model` folder or a
-    published repo); `pretrained_dir` holds config.json + model.safetensors.
-    """
-
-    pretrained_dir: Path
-    step_dir: Path | None
-    reward_dir: Path | None
-
-    @property
-    def eval_info_path(self) -> Path:
-        """Where the eval command leaves `eval_info.json` for the push command."""
-        return (self.step_dir or self.pretrained_dir) / EVAL_INFO
-
-    @property
-    def is_run_checkpoint(self) -> bool:
-        return self.step_dir is not None
-
-
-def resolve_checkpoint(path: str | Path) -> Checkpoint:
-    """Accepts `<run>`, `<run>/checkpoints/last`, `.../<step>`, `.../<step>/pretrained_model` or
-    any folder with a config.json (e.g. a published repo)."""
-    path = Path(path).expanduser()
-    if path.is_symlink() and not path.exists():
-        raise dangling_link_error(path)
-    if not path.exists():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    if not path.is_dir():
-        raise NotADirectoryError(f"checkpoint {path} is not a folder")
-    path = path.resolve()  # follows the `last` symlink
-    last = path / "checkpoints" / "last"
-    if last.is_symlink() and not last.exists():
-        raise dangling_link_error(last)
-    candidates = [path, path / PRETRAINED_DIR, path / "checkpoints" / "last" / PRETRAINED_DIR]
-    for cand in candidates:
-        if (cand / "config.json").is_file():
-            pretrained = cand.resolve()
-            break
-    else:
-        raise FileNotFoundError(
-            f"{path} is not a checkpoint: no config.json in it, in {PRETRAINED_DIR}/ or in "
-            f"checkpoints/last/{PRETRAINED_DIR}/"
-        )
-    if pretrained.name == PRETRAINED_DIR:
-        step_dir = pretrained.parent
-        reward = step_dir / REWARD_DIR
-        return Checkpoint(pretrained, step_dir, reward if reward.is_dir() else None)
-    reward = pretrained / REWARD_DIR
-    return Checkpoint(pretrained, None, reward if reward.is_dir() else None)
-
-
-def _read_json(path: Path) -> dict[str, Any] | None:
-    """A JSON object file of a checkpoint (None if absent; `CorruptFileError` if invalid)."""
-    if not path.is_file():
-        return None
-    data = read_json(path)
-    return data if isinstance(data, dict) else None
-
-
-def read_training_summary(pretrained_dir: str | Path) -> dict[str, Any]:
-    """`training_summary.json` of a checkpoint ({} if absent)."""
-    return _read_json(Path(pretrained_dir) / SUMMARY_FILE) or {}
-
-
-def recorded_task(pretrained_dir: str | Path) -> str | None:
-    """The task a checkpoint was trained on, from training_summary.json or train_config.json."""
-    for name in (SUMMARY_FILE, TRAIN_CONFIG_FILE):
-        data = _read_json(Path(pretrained_dir) / name) or {}
-        task = data.get("task")
-        if isinstance(task, dict):  # a nested task config
-            task = task.get("name")
-        if isinstance(task, str) and task:
-            return task
-    return None
-
-
-# --- local hub --------------------------------------------------------------------------------
-
-
-def local_hub_dir(hub_dir: str | Path | None = None) -> Path:
-    """`hub_dir`, else `$LEROBOT_DRAIL_HUB`, else `~/.cache/lerobot_drail/hub`."""
-    return Path(hub_dir or os.environ.get(HUB_ENV_VAR) or DEFAULT_HUB_DIR).expanduser()
-
-
-def validate_repo_id(repo_id: str) -> str:
-    """`repo_id` if it is a `user/name` that resolves to its own folder and nothing else."""
-    if not _REPO_ID.match(repo_id) or ".." in repo_id:
-        raise ValueError(
-            f"invalid repo id {repo_id!r}: expected 'user/name' (letters, digits, '-', '_', '.')"
-        )
-    owner = repo_id.split("/")[0]
-    if owner.lower() in RESERVED_OWNERS:
-        raise ValueError(
-            f"invalid repo id {repo_id!r}: {owner!r} is one of the hub's own namespaces "
-            f"({', '.join(RESERVED_OWNERS)}; the local hub keeps dataset repos under <hub>/{DATASETS_DIR}/), "
-            "not an owner; choose another"
-        )
-    return repo_id
-
-
-def local_repo_dir(repo_id: str, hub_dir: str | Path | None = None) -> Path:
-    return local_hub_dir(hub_dir) / validate_repo_id(repo_id)
-
-
-def _looks_like_repo_id(ref: str) -> bool:
-    return bool(_REPO_ID.match(ref)) and ".." not in ref
 
 
 # --- Hugging Face Hub -------------------------------------------------------------------------
@@ -190,10 +74,6 @@ def _connection_errors() -> tuple[type[BaseException], ...]:
     return tuple(errors)
 
 
-def _one_line(exc: BaseException) -> str:
-    return " ".join((str(exc) or type(exc).__name__).split())
-
-
 @contextlib.contextmanager
 def _hf_session(what: str) -> Iterator[Any]:
     """An `HfApi` for one publication; offline mode, connection failures and refusals by the
@@ -209,9 +89,9 @@ def _hf_session(what: str) -> Iterator[Any]:
     try:
         yield HfApi()
     except _connection_errors() as e:
-        raise HubUnreachableError(f"cannot reach the Hugging Face Hub: {_one_line(e)}; {hint}") from e
+        raise HubUnreachableError(f"cannot reach the Hugging Face Hub: {one_line(e)}; {hint}") from e
     except HfHubHTTPError as e:
-        raise HubError(f"the Hugging Face Hub refused the upload of {what}: {_one_line(e)}") from e
+        raise HubError(f"the Hugging Face Hub refused the upload of {what}: {one_line(e)}") from e
 
 
 def _hf_lock(repo_id: str, kind: str, hub_dir: str | Path | None) -> contextlib.AbstractContextManager:
@@ -224,165 +104,6 @@ def _upload_to_hf(folder: Path, repo_id: str, private: bool, message: str) -> st
         url = api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
         api.upload_folder(repo_id=repo_id, repo_type="model", folder_path=folder, commit_message=message)
     return str(url)
-
-
-# --- model card -------------------------------------------------------------------------------
-
-
-def _eval_numbers(eval_info: dict[str, Any]) -> tuple[float | None, float | None, int | None]:
-    overall = eval_info.get("overall", {})
-    pc = overall.get("pc_success")
-    ret = overall.get("avg_sum_reward")
-    n = overall.get("n_episodes")
-    return (
-        None if pc is None else float(pc),
-        None if ret is None else float(ret),
-        None if n is None else int(n),
-    )
-
-
-def render_model_card(
-    repo_id: str,
-    summary: dict[str, Any],
-    eval_info: dict[str, Any] | None,
-    load_ref: str | None = None,
-    local_folder: str | Path | None = None,
-) -> str:
-    """The README.md of a published checkpoint (YAML front matter with a model-index + body).
-
-    `load_ref` is what users pass to `--policy.path=` (default `repo_id`); `local_folder` is the
-    repo's folder when it lives in a local hub (LeRobot's own commands need the folder path).
-    Card validation is skipped: it needs huggingface.co even for a local hub.
-    """
-    from huggingface_hub import EvalResult, ModelCard, ModelCardData
-
-    from lerobot_drail.tasks.registry import UnknownTaskError, get_task
-
-    load_ref = load_ref or repo_id
-    task_name = str(summary.get("task") or "unknown")
-    method = str(summary.get("method") or "unknown")
-    policy_type = str(summary.get("policy_type") or "unknown")
-    dataset = summary.get("dataset") or {}
-    dataset_repo = dataset.get("repo_id")
-    try:
-        spec = get_task(task_name)
-    except UnknownTaskError:
-        spec = None
-    gym_id = spec.gym_id if spec else task_name
-    env_type = spec.env_type if spec else "<env type>"
-    has_success = spec.success_metric if spec else True
-
-    settings = (eval_info or {}).get("eval_settings", {})
-    pc, ret, n_eval = _eval_numbers(eval_info) if eval_info else (None, None, None)
-    results = []
-    if pc is not None and has_success:
-        results.append(
-            EvalResult(
-                task_type="robotics",
-                dataset_type="gymnasium",
-                dataset_name=gym_id,
-                metric_type="success_rate",
-                metric_name="pc_success",
-                metric_value=round(pc, 2),
-            )
-        )
-    if ret is not None:
-        results.append(
-            EvalResult(
-                task_type="robotics",
-                dataset_type="gymnasium",
-                dataset_name=gym_id,
-                metric_type="return",
-                metric_name="avg_sum_reward",
-                metric_value=round(ret, 4),
-            )
-        )
-    tags = list(dict.fromkeys(["lerobot", "drail", method, task_name, "imitation-learning"]))
-    data = ModelCardData(
-        license="apache-2.0",
-        library_name="lerobot",
-        pipeline_tag="robotics",
-        tags=tags,
-        datasets=[dataset_repo] if dataset_repo else None,
-        model_name=repo_id,
-        eval_results=results or None,
-    )
-
-    def fmt(value: Any) -> str:
-        return "?" if value is None else str(value)
-
-    lines = [
-        f"# {repo_id}",
-        "",
-        f"A **{policy_type}** policy for the **{task_name}** task, trained with **{method}** "
-        "(`lerobot_drail`, a LeRobot extension implementing DRAIL: adversarial imitation "
-        "learning with a diffusion discriminator as the reward, PPO as the learner).",
-        "",
-        "| | |",
-        "|---|---|",
-        f"| Task | `{task_name}`: {spec.description if spec else '?'} |",
-        f"| Environment | gymnasium `{gym_id}`, LeRobot `--env.type={env_type}` |",
-        f"| Dataset | `{fmt(dataset_repo)}` ({fmt(dataset.get('n_episodes'))} episodes, "
-        f"{fmt(dataset.get('n_transitions'))} transitions) |",
-        f"| Method | {method} |",
-        f"| Env steps | {fmt(summary.get('env_steps'))} |",
-        f"| Seed | {fmt(summary.get('seed'))} |",
-        f"| lerobot_drail | {fmt(summary.get('lerobot_drail_version'))} |",
-        "",
-        "## Evaluation",
-        "",
-    ]
-    if eval_info is None:
-        lines += ["No evaluation results were provided.", ""]
-    else:
-        stochastic = settings.get("stochastic")
-        policy_mode = (
-            "unknown" if stochastic is None else ("stochastic" if stochastic else "deterministic (mean)")
-        )
-        lines += [
-            "| Success rate (%) | Avg return | Episodes | Seeds | Policy |",
-            "|---|---|---|---|---|",
-            f"| {'n/a' if pc is None or not has_success else f'{pc:.1f}'} | "
-            f"{'?' if ret is None else f'{ret:.3f}'} | {fmt(n_eval)} | "
-            + (
-                f"{settings['seed']} .. {settings['seed'] + (n_eval or 1) - 1}"
-                if isinstance(settings.get("seed"), int)
-                else "?"
-            )
-            + f" | {policy_mode} |",
-            "",
-        ]
-        if settings.get("options"):
-            lines += [f"Task options: `{json.dumps(settings['options'], sort_keys=True)}`.", ""]
-    lines += ["## Reproduce", ""]
-    if summary.get("command"):
-        lines += ["Training:", "", "```bash", str(summary["command"]), "```", ""]
-    n_cmd = n_eval or 100
-    seed_cmd = settings.get("seed", 1000)
-    lines += [
-        "Evaluation"
-        + (
-            f" (this copy lives in a local lerobot_drail hub: set `LEROBOT_DRAIL_HUB={Path(local_folder).parents[1]}`):"
-            if local_folder
-            else ":"
-        ),
-        "",
-        "```bash",
-        f"lerobot-drail-eval --policy.path={load_ref} --task={task_name} --n_episodes={n_cmd} --seed={seed_cmd}",
-        f"MUJOCO_GL=egl lerobot-eval --policy.path={local_folder or load_ref} --env.type={env_type} "
-        f"--eval.n_episodes={n_cmd} --policy.device=cpu",
-        "```",
-        "",
-        "Loading in Python:",
-        "",
-        "```python",
-        "from lerobot_drail.evaluation import load_policy",
-        f'policy, preprocessor, postprocessor, _ = load_policy("{load_ref}")',
-        "```",
-        "",
-    ]
-    content = f"---\n{data.to_yaml()}\n---\n\n" + "\n".join(lines)
-    return str(ModelCard(content))
 
 
 # --- publishing --------------------------------------------------------------------------------
@@ -402,7 +123,7 @@ def _copy_tree_files(src: Path, dst: Path) -> None:
 def _stage_repo(ckpt: Checkpoint, staging: Path, eval_info: dict[str, Any] | None, card: str) -> None:
     _copy_tree_files(ckpt.pretrained_dir, staging)
     if ckpt.reward_dir is not None:
-        _copy_tree_files(ckpt.reward_dir, staging / REWARD_DIR)
+        _copy_tree_files(ckpt.reward_dir, staging / REWARD_MODEL_DIR)
     if eval_info is not None:
         (staging / EVAL_INFO).write_text(json.dumps(eval_info, indent=2))
     (staging / "README.md").write_text(card)
@@ -477,21 +198,22 @@ def _replace_dir(new: Path, target: Path) -> None:
 
 
 def publish_checkpoint(
-    checkpoint_dir: str | Path,
+    checkpoint: Checkpoint | str | Path,
     repo_id: str,
     eval_info: dict[str, Any] | None,
     hub: str = "local",
     hub_dir: str | Path | None = None,
     private: bool = False,
 ) -> str:
-    """Publishes a checkpoint as `repo_id` on the local hub or the Hugging Face Hub.
+    """Publishes a checkpoint (a resolved `Checkpoint`, or a folder that `resolve_checkpoint`
+    accepts) as `repo_id` on the local hub or the Hugging Face Hub.
 
     Returns the location: the repo folder (local) or the repo URL (hf).
     """
     if hub not in HUBS:
         raise ValueError(f"unknown hub {hub!r}; use one of: {', '.join(HUBS)}")
     validate_repo_id(repo_id)
-    ckpt = resolve_checkpoint(checkpoint_dir)
+    ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else resolve_checkpoint(checkpoint)
     summary = read_training_summary(ckpt.pretrained_dir)
     if not summary.get("task"):
         task = recorded_task(ckpt.pretrained_dir)
@@ -516,64 +238,7 @@ def publish_checkpoint(
             return _upload_to_hf(staging, repo_id, private, message)
 
 
-def resolve_pretrained(path_or_id: str | Path, hub_dir: str | Path | None = None) -> Path:
-    """An existing folder -> itself; a repo in the local hub -> its folder; else a Hugging Face
-    Hub download (snapshot_download). Raises PretrainedNotFoundError when none works."""
-    path = Path(path_or_id).expanduser()
-    if path.is_dir():
-        return path
-    if path.is_symlink():  # a `last` link to a missing checkpoint
-        raise dangling_link_error(path)
-    ref = str(path_or_id)
-    hub = local_hub_dir(hub_dir)
-    if path.exists():
-        raise NotADirectoryError(f"{ref} is a file, not a checkpoint folder")
-    if not _looks_like_repo_id(ref):
-        raise PretrainedNotFoundError(f"{ref} does not exist (and is not a 'user/name' repo id)")
-    local = hub / ref
-    if local.is_dir():
-        return local
-    from huggingface_hub import snapshot_download
-    from huggingface_hub.errors import RepositoryNotFoundError
-
-    try:
-        return Path(snapshot_download(repo_id=ref, repo_type="model"))
-    except RepositoryNotFoundError as e:
-        raise PretrainedNotFoundError(
-            f"{ref} is neither a folder nor a repo in the local hub {hub}, and the Hugging Face Hub "
-            "has no such (accessible) repo"
-        ) from e
-    except Exception as e:  # offline, unreachable, not in the cache ...
-        raise PretrainedNotFoundError(
-            f"{ref} is neither a folder nor a repo in the local hub {hub}; "
-            f"the Hugging Face Hub could not be reached: {_one_line(e)}"
-        ) from e
-
-
 # --- datasets -----------------------------------------------------------------------------------
-
-
-def local_dataset_dir(repo_id: str, hub_dir: str | Path | None = None) -> Path:
-    """Folder of the dataset repo `repo_id` in the local hub."""
-    return local_hub_dir(hub_dir) / DATASETS_DIR / validate_repo_id(repo_id)
-
-
-def resolve_dataset_root(ref: str | Path) -> Path:
-    """A dataset folder, or a repo id looked up in `$HF_LEROBOT_HOME` (where lerobot-drail-convert
-    writes by default)."""
-    path = Path(ref).expanduser()
-    if path.is_dir():
-        return path
-    if path.exists():
-        raise NotADirectoryError(f"dataset {ref} is a file, not a dataset folder")
-    if _looks_like_repo_id(str(ref)):
-        from lerobot.utils.constants import HF_LEROBOT_HOME
-
-        candidate = Path(HF_LEROBOT_HOME) / str(ref)
-        if candidate.is_dir():
-            return candidate
-        raise FileNotFoundError(f"dataset {ref} is neither a folder nor a dataset in {HF_LEROBOT_HOME}")
-    raise FileNotFoundError(f"dataset {ref} does not exist")
 
 
 def _dataset_card(root: Path, repo_id: str) -> str:

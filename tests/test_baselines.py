@@ -14,9 +14,10 @@ from lerobot.rewards.factory import get_reward_model_class, make_reward_model
 from safetensors.torch import load_file
 from torch import nn
 
+from lerobot_drail.checkpoint import load_policy
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.diffusion import DiffusionSchedule, ddpm_sample, denoising_loss, respaced_timesteps
-from lerobot_drail.evaluation import evaluate_policy, load_policy
+from lerobot_drail.evaluation import evaluate_policy
 from lerobot_drail.policies.bc.modeling_bc import BCPolicy
 from lerobot_drail.policies.diffusion_mlp.modeling_diffusion_mlp import DiffusionMLPPolicy
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig

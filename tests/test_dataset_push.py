@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from lerobot_drail import hub
+from lerobot_drail import hub, repos
 from lerobot_drail.data.load import load_expert_transitions
 from lerobot_drail.scripts import push as push_cmd
 
@@ -19,7 +19,7 @@ def _offline(monkeypatch, tmp_path):
 
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)
-    monkeypatch.setenv(hub.HUB_ENV_VAR, str(tmp_path / "default_hub"))
+    monkeypatch.setenv(repos.HUB_ENV_VAR, str(tmp_path / "default_hub"))
     monkeypatch.chdir(tmp_path)
 
 

@@ -14,8 +14,8 @@ import torch  # noqa: E402
 from huggingface_hub import ModelCard  # noqa: E402
 
 import lerobot_drail  # noqa: E402, F401
-from lerobot_drail import hub  # noqa: E402
-from lerobot_drail.evaluation import load_policy  # noqa: E402
+from lerobot_drail import hub, repos  # noqa: E402
+from lerobot_drail.checkpoint import load_policy  # noqa: E402
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy  # noqa: E402
 from lerobot_drail.scripts import eval as eval_cmd  # noqa: E402
 from lerobot_drail.scripts import push as push_cmd  # noqa: E402
@@ -27,7 +27,7 @@ def _offline(monkeypatch, tmp_path):
 
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)
-    monkeypatch.setenv(hub.HUB_ENV_VAR, str(tmp_path / "default_hub"))
+    monkeypatch.setenv(repos.HUB_ENV_VAR, str(tmp_path / "default_hub"))
     monkeypatch.chdir(tmp_path)
 
 
@@ -168,21 +168,21 @@ def test_hf_hub_unreachable_gives_a_clear_error(tmp_path, monkeypatch):
 def test_resolve_pretrained(tmp_path):
     make_run_checkpoint(tmp_path / "run")
     folder = tmp_path / "run" / "checkpoints" / "last"
-    assert hub.resolve_pretrained(str(folder)) == folder
+    assert repos.resolve_pretrained(str(folder)) == folder
     hub.publish_checkpoint(folder, "me/m", None, hub_dir=tmp_path / "hub")
-    assert hub.resolve_pretrained("me/m", hub_dir=tmp_path / "hub") == tmp_path / "hub" / "me" / "m"
-    with pytest.raises(hub.PretrainedNotFoundError, match="neither a folder nor a repo in the local hub"):
-        hub.resolve_pretrained("me/unknown", hub_dir=tmp_path / "hub")
+    assert repos.resolve_pretrained("me/m", hub_dir=tmp_path / "hub") == tmp_path / "hub" / "me" / "m"
+    with pytest.raises(repos.PretrainedNotFoundError, match="neither a folder nor a repo in the local hub"):
+        repos.resolve_pretrained("me/unknown", hub_dir=tmp_path / "hub")
     with pytest.raises(FileNotFoundError, match="does not exist"):
-        hub.resolve_pretrained(str(tmp_path / "no" / "such" / "dir"))
+        repos.resolve_pretrained(str(tmp_path / "no" / "such" / "dir"))
 
 
 def test_local_hub_dir_precedence(tmp_path, monkeypatch):
-    monkeypatch.setenv(hub.HUB_ENV_VAR, str(tmp_path / "env_hub"))
-    assert hub.local_hub_dir() == tmp_path / "env_hub"
-    assert hub.local_hub_dir(tmp_path / "arg") == tmp_path / "arg"
-    monkeypatch.delenv(hub.HUB_ENV_VAR)
-    assert hub.local_hub_dir() == Path("~/.cache/lerobot_drail/hub").expanduser()
+    monkeypatch.setenv(repos.HUB_ENV_VAR, str(tmp_path / "env_hub"))
+    assert repos.local_hub_dir() == tmp_path / "env_hub"
+    assert repos.local_hub_dir(tmp_path / "arg") == tmp_path / "arg"
+    monkeypatch.delenv(repos.HUB_ENV_VAR)
+    assert repos.local_hub_dir() == Path("~/.cache/lerobot_drail/hub").expanduser()
 
 
 # --- commands ------------------------------------------------------------------------------------

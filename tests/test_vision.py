@@ -438,8 +438,9 @@ def test_adversarial_training_loop_on_pixels(dot_task, tmp_path, monkeypatch):
 
 
 def test_offline_bc_on_pixels(dot_task, tmp_path, monkeypatch):
+    from lerobot_drail.checkpoint import load_policy
     from lerobot_drail.configs import TrainConfig
-    from lerobot_drail.evaluation import evaluate_policy, load_policy
+    from lerobot_drail.evaluation import evaluate_policy
     from lerobot_drail.rl import offline
 
     expert = dot_expert(dot_task)

@@ -270,9 +270,9 @@ def _train(cfg: TrainConfig) -> TrainResult:
     recent: list[dict[str, float]] = []  # the window of recent episodes behind the train_* metrics
     if resume_from is not None:
         ckpt.check_same_config(resume_from, cfg)
-        ckpt.load_weights_into(policy, resume_from / ckpt.PRETRAINED_MODEL)
+        ckpt.load_weights_into(policy, resume_from / ckpt.PRETRAINED_MODEL_DIR)
         if reward_model is not None:
-            ckpt.load_weights_into(reward_model, resume_from / ckpt.REWARD_MODEL)
+            ckpt.load_weights_into(reward_model, resume_from / ckpt.REWARD_MODEL_DIR)
         tensors, state = ckpt.load_training_state(
             resume_from, optimizers, keys=("iteration", "wall_time_s", "collector")
         )

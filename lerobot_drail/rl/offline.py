@@ -5,7 +5,7 @@ first success) in shuffled minibatches of `batch_size` taken straight from the l
 (the last minibatch of an epoch may be smaller), with the policy's optimizer preset (Adam), its
 gradient-norm clip and a learning rate decaying linearly to 0 over all steps. States are
 normalised by the policy's LeRobot preprocessor built with the dataset's statistics; those
-statistics are saved with the checkpoint's processors, so `lerobot_drail.evaluation.load_policy`
+statistics are saved with the checkpoint's processors, so `lerobot_drail.checkpoint.load_policy`
 and `lerobot-eval` reproduce them. The run folder has the online trainer's layout
 (`metrics.jsonl`, `checkpoints/<step>/pretrained_model`, `training_state`, `last`), with
 checkpoints named by optimizer step; `--resume=true` continues from the last checkpoint
@@ -153,7 +153,7 @@ def _train_offline(cfg: TrainConfig) -> TrainResult:
 
     if resume_from is not None:
         ckpt.check_same_config(resume_from, cfg)
-        ckpt.load_weights_into(policy, resume_from / ckpt.PRETRAINED_MODEL)
+        ckpt.load_weights_into(policy, resume_from / ckpt.PRETRAINED_MODEL_DIR)
         _, state = ckpt.load_training_state(resume_from, optimizers, keys=("epoch", "wall_time_s"))
         start_epoch, wall_offset, last_eval = state["epoch"], state["wall_time_s"], state.get("last_eval")
         logger.info("resuming %s from %s (epoch %d)", run_dir, resume_from.name, start_epoch)

@@ -109,20 +109,26 @@ def default_output_dir(task_name: str, policy_type: str) -> Path:
 @parser.wrap()
 def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
     """Evaluates the checkpoint described by `cfg`, writes eval_info.json, prints a summary."""
-    from lerobot_drail.evaluation import check_policy_task, evaluate_policy, load_policy
-    from lerobot_drail.hub import read_training_summary, recorded_task, resolve_checkpoint, resolve_pretrained
+    from lerobot_drail.checkpoint import (
+        EVAL_INFO,
+        check_policy_task,
+        find_checkpoint,
+        load_policy,
+        read_training_summary,
+        recorded_task,
+    )
+    from lerobot_drail.evaluation import evaluate_policy
 
     validate(cfg)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    folder = resolve_pretrained(cfg.policy.path, hub_dir=cfg.hub_dir)
-    ckpt = resolve_checkpoint(folder)
+    ckpt = find_checkpoint(cfg.policy.path, hub_dir=cfg.hub_dir)
     trained_task = recorded_task(ckpt.pretrained_dir)
     task = resolve_task(cfg.task, trained_task, cfg.policy.path)
     task.check_options(cfg.options)
     if cfg.output_dir and Path(cfg.output_dir).exists() and not Path(cfg.output_dir).is_dir():
         raise NotADirectoryError(f"--output_dir={cfg.output_dir} exists and is not a folder")
 
-    policy, pre, post, checkpoint_dir = load_policy(folder, device=cfg.policy.device)
+    policy, pre, post, checkpoint_dir = load_policy(ckpt, device=cfg.policy.device)
     check_policy_task(policy, task, cfg.policy.path, trained_task)
     if cfg.policy.stochastic_eval is not None:
         if not hasattr(policy.config, "stochastic_eval"):
@@ -159,7 +165,7 @@ def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
         env_steps=summary.get("env_steps"),
         method=summary.get("method"),
     )
-    eval_path = out / "eval_info.json"
+    eval_path = out / EVAL_INFO
     write_json_atomic(eval_path, info)
     copy_path = None
     if cfg.save_to_checkpoint and ckpt.is_run_checkpoint:

@@ -104,14 +104,15 @@ def validate(cfg: ScoreCommandConfig) -> None:
 def resolve_reward_dir(path: str, hub_dir: str | None) -> Path:
     """The folder holding the reward model's config.json: `path` itself, or the `reward_model/`
     of a run, checkpoint or published repo."""
-    from lerobot_drail.hub import REWARD_DIR, resolve_checkpoint, resolve_pretrained
+    from lerobot_drail.checkpoint import REWARD_MODEL_DIR, resolve_checkpoint
+    from lerobot_drail.repos import resolve_pretrained
 
     folder = resolve_pretrained(path, hub_dir)
     config = folder / "config.json"
     if config.is_file() and _is_reward_config(config):
         return folder
-    if (folder / REWARD_DIR / "config.json").is_file():
-        return folder / REWARD_DIR
+    if (folder / REWARD_MODEL_DIR / "config.json").is_file():
+        return folder / REWARD_MODEL_DIR
     reward_dir = resolve_checkpoint(folder).reward_dir
     if reward_dir is None:
         raise FileNotFoundError(f"{path} has no reward model (no reward_model/ with a config.json)")

@@ -16,8 +16,6 @@ import yaml
 
 from lerobot_drail import checkpoint as ckpt
 
-EVAL_INFO = "eval_info.json"
-
 
 @dataclass
 class AxisSettings:
@@ -113,7 +111,7 @@ def final_eval_info(run_dir: Path) -> dict[str, Any] | None:
 
     The trainer writes it into the final checkpoint as its very last step."""
     last = ckpt.last_checkpoint(run_dir)
-    path = last / EVAL_INFO if last is not None else None
+    path = last / ckpt.EVAL_INFO if last is not None else None
     return json.loads(path.read_text()) if path is not None and path.is_file() else None
 
 

@@ -1,0 +1,165 @@
+"""The README.md model card of a published checkpoint: YAML front matter with a model-index
+(the evaluation's success rate and return) and a body that says what was trained, how it
+scored and how to reproduce and load it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+
+def _eval_numbers(eval_info: dict[str, Any]) -> tuple[float | None, float | None, int | None]:
+    overall = eval_info.get("overall", {})
+    pc = overall.get("pc_success")
+    ret = overall.get("avg_sum_reward")
+    n = overall.get("n_episodes")
+    return (
+        None if pc is None else float(pc),
+        None if ret is None else float(ret),
+        None if n is None else int(n),
+    )
+
+
+def render_model_card(
+    repo_id: str,
+    summary: dict[str, Any],
+    eval_info: dict[str, Any] | None,
+    load_ref: str | None = None,
+    local_folder: str | Path | None = None,
+) -> str:
+    """The README.md of a published checkpoint (YAML front matter with a model-index + body).
+
+    `load_ref` is what users pass to `--policy.path=` (default `repo_id`); `local_folder` is the
+    repo's folder when it lives in a local hub (LeRobot's own commands need the folder path).
+    Card validation is skipped: it needs huggingface.co even for a local hub.
+    """
+    from huggingface_hub import EvalResult, ModelCard, ModelCardData
+
+    from lerobot_drail.tasks.registry import UnknownTaskError, get_task
+
+    load_ref = load_ref or repo_id
+    task_name = str(summary.get("task") or "unknown")
+    method = str(summary.get("method") or "unknown")
+    policy_type = str(summary.get("policy_type") or "unknown")
+    dataset = summary.get("dataset") or {}
+    dataset_repo = dataset.get("repo_id")
+    try:
+        spec = get_task(task_name)
+    except UnknownTaskError:
+        spec = None
+    gym_id = spec.gym_id if spec else task_name
+    env_type = spec.env_type if spec else "<env type>"
+    has_success = spec.success_metric if spec else True
+
+    settings = (eval_info or {}).get("eval_settings", {})
+    pc, ret, n_eval = _eval_numbers(eval_info) if eval_info else (None, None, None)
+    results = []
+    if pc is not None and has_success:
+        results.append(
+            EvalResult(
+                task_type="robotics",
+                dataset_type="gymnasium",
+                dataset_name=gym_id,
+                metric_type="success_rate",
+                metric_name="pc_success",
+                metric_value=round(pc, 2),
+            )
+        )
+    if ret is not None:
+        results.append(
+            EvalResult(
+                task_type="robotics",
+                dataset_type="gymnasium",
+                dataset_name=gym_id,
+                metric_type="return",
+                metric_name="avg_sum_reward",
+                metric_value=round(ret, 4),
+            )
+        )
+    tags = list(dict.fromkeys(["lerobot", "drail", method, task_name, "imitation-learning"]))
+    data = ModelCardData(
+        license="apache-2.0",
+        library_name="lerobot",
+        pipeline_tag="robotics",
+        tags=tags,
+        datasets=[dataset_repo] if dataset_repo else None,
+        model_name=repo_id,
+        eval_results=results or None,
+    )
+
+    def fmt(value: Any) -> str:
+        return "?" if value is None else str(value)
+
+    lines = [
+        f"# {repo_id}",
+        "",
+        f"A **{policy_type}** policy for the **{task_name}** task, trained with **{method}** "
+        "(`lerobot_drail`, a LeRobot extension implementing DRAIL: adversarial imitation "
+        "learning with a diffusion discriminator as the reward, PPO as the learner).",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| Task | `{task_name}`: {spec.description if spec else '?'} |",
+        f"| Environment | gymnasium `{gym_id}`, LeRobot `--env.type={env_type}` |",
+        f"| Dataset | `{fmt(dataset_repo)}` ({fmt(dataset.get('n_episodes'))} episodes, "
+        f"{fmt(dataset.get('n_transitions'))} transitions) |",
+        f"| Method | {method} |",
+        f"| Env steps | {fmt(summary.get('env_steps'))} |",
+        f"| Seed | {fmt(summary.get('seed'))} |",
+        f"| lerobot_drail | {fmt(summary.get('lerobot_drail_version'))} |",
+        "",
+        "## Evaluation",
+        "",
+    ]
+    if eval_info is None:
+        lines += ["No evaluation results were provided.", ""]
+    else:
+        stochastic = settings.get("stochastic")
+        policy_mode = (
+            "unknown" if stochastic is None else ("stochastic" if stochastic else "deterministic (mean)")
+        )
+        lines += [
+            "| Success rate (%) | Avg return | Episodes | Seeds | Policy |",
+            "|---|---|---|---|---|",
+            f"| {'n/a' if pc is None or not has_success else f'{pc:.1f}'} | "
+            f"{'?' if ret is None else f'{ret:.3f}'} | {fmt(n_eval)} | "
+            + (
+                f"{settings['seed']} .. {settings['seed'] + (n_eval or 1) - 1}"
+                if isinstance(settings.get("seed"), int)
+                else "?"
+            )
+            + f" | {policy_mode} |",
+            "",
+        ]
+        if settings.get("options"):
+            lines += [f"Task options: `{json.dumps(settings['options'], sort_keys=True)}`.", ""]
+    lines += ["## Reproduce", ""]
+    if summary.get("command"):
+        lines += ["Training:", "", "```bash", str(summary["command"]), "```", ""]
+    n_cmd = n_eval or 100
+    seed_cmd = settings.get("seed", 1000)
+    lines += [
+        "Evaluation"
+        + (
+            f" (this copy lives in a local lerobot_drail hub: set `LEROBOT_DRAIL_HUB={Path(local_folder).parents[1]}`):"
+            if local_folder
+            else ":"
+        ),
+        "",
+        "```bash",
+        f"lerobot-drail-eval --policy.path={load_ref} --task={task_name} --n_episodes={n_cmd} --seed={seed_cmd}",
+        f"MUJOCO_GL=egl lerobot-eval --policy.path={local_folder or load_ref} --env.type={env_type} "
+        f"--eval.n_episodes={n_cmd} --policy.device=cpu",
+        "```",
+        "",
+        "Loading in Python:",
+        "",
+        "```python",
+        "from lerobot_drail.checkpoint import load_policy",
+        f'policy, preprocessor, postprocessor, _ = load_policy("{load_ref}")',
+        "```",
+        "",
+    ]
+    content = f"---\n{data.to_yaml()}\n---\n\n" + "\n".join(lines)
+    return str(ModelCard(content))
