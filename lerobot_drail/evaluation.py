@@ -1,4 +1,5 @@
-"""Evaluating policies on the tasks: vectorised, seeded rollouts and LeRobot's eval_info schema.
+"""Evaluating policies on the tasks: vectorised, seeded rollouts written in LeRobot's eval_info
+schema (`lerobot_drail.eval_schema`).
 
 `evaluate_policy` runs `n_episodes` episodes over `n_envs` task envs stepped together, with one
 batched `policy.select_action` call per step. Episode `i` always uses env seed `seed + i`, so
@@ -21,6 +22,7 @@ import torch
 from lerobot.utils.constants import OBS_IMAGE, OBS_STATE
 from torch import nn
 
+from lerobot_drail.eval_schema import build_eval_info, episode_record
 from lerobot_drail.tasks.registry import TaskSpec
 
 # --- video -------------------------------------------------------------------------------------
@@ -254,64 +256,24 @@ def _eval_info(
     elapsed: float,
     video_paths: list[str],
 ) -> dict[str, Any]:
-    n = len(episodes)
-    sum_rewards = [e.sum_reward for e in episodes]
-    max_rewards = [e.max_reward for e in episodes]
-    successes = [e.success for e in episodes]
-    aggregated = {
-        "avg_sum_reward": float(np.mean(sum_rewards)),
-        "avg_max_reward": float(np.mean(max_rewards)),
-        "pc_success": float(np.mean(successes) * 100.0),
-        "n_episodes": n,
-    }
     config = getattr(policy, "config", None)
     stochastic = getattr(config, "stochastic_eval", None)
-    return {
-        "per_task": [
-            {
-                "task_group": task.env_type,
-                "task_id": 0,
-                "metrics": {
-                    "sum_rewards": sum_rewards,
-                    "max_rewards": max_rewards,
-                    "successes": successes,
-                    "video_paths": video_paths,
-                    "predicted_video_paths": [],
-                },
-            }
-        ],
-        "per_group": {task.env_type: {**aggregated, "video_paths": video_paths, "predicted_video_paths": []}},
-        "overall": {
-            **aggregated,
-            "eval_s": elapsed,
-            "eval_ep_s": elapsed / max(n, 1),
-            "video_paths": video_paths,
-            "predicted_video_paths": [],
-        },
-        "per_episode": [
-            {
-                "episode_index": e.index,
-                "seed": e.seed,
-                "success": e.success,
-                "sum_reward": e.sum_reward,
-                "max_reward": e.max_reward,
-                "length": e.length,
-            }
-            for e in episodes
-        ],
-        "eval_settings": {
-            "task": task.name,
-            "gym_id": task.gym_id,
-            "env_type": task.env_type,
-            "n_episodes": n,
-            "seed": seed,
-            "n_envs": n_envs,
-            "options": options,
-            "stochastic": None if stochastic is None else bool(stochastic),
-            "policy_type": getattr(config, "type", type(policy).__name__),
-            "success_metric": task.success_metric,
-        },
+    per_episode = [
+        episode_record(e.index, e.sum_reward, e.max_reward, e.success, e.seed, e.length) for e in episodes
+    ]
+    settings = {
+        "task": task.name,
+        "gym_id": task.gym_id,
+        "env_type": task.env_type,
+        "n_episodes": len(episodes),
+        "seed": seed,
+        "n_envs": n_envs,
+        "options": options,
+        "stochastic": None if stochastic is None else bool(stochastic),
+        "policy_type": getattr(config, "type", type(policy).__name__),
+        "success_metric": task.success_metric,
     }
+    return build_eval_info(per_episode, task.env_type, elapsed, video_paths, settings)
 
 
 class UniformRandomPolicy:
@@ -330,17 +292,3 @@ class UniformRandomPolicy:
     def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         n = next(v for v in batch.values() if isinstance(v, torch.Tensor)).shape[0]
         return self.low + (self.high - self.low) * torch.rand(n, self.low.shape[0], generator=self.generator)
-
-
-def headline(summary: dict[str, Any] | None, success_metric: bool) -> str:
-    """Short text of an `overall_summary` for progress bars: the success rate, or the average
-    return for tasks judged by return."""
-    if summary is None:
-        return "-"
-    return f"{summary['pc_success']:.1f}%" if success_metric else f"{summary['avg_sum_reward']:.1f}"
-
-
-def overall_summary(eval_info: dict[str, Any]) -> dict[str, Any]:
-    """The headline numbers of an eval_info dict (what the trainers log)."""
-    overall = eval_info["overall"]
-    return {k: overall[k] for k in ("pc_success", "avg_sum_reward", "n_episodes")}

@@ -8,17 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-
-def _eval_numbers(eval_info: dict[str, Any]) -> tuple[float | None, float | None, int | None]:
-    overall = eval_info.get("overall", {})
-    pc = overall.get("pc_success")
-    ret = overall.get("avg_sum_reward")
-    n = overall.get("n_episodes")
-    return (
-        None if pc is None else float(pc),
-        None if ret is None else float(ret),
-        None if n is None else int(n),
-    )
+from lerobot_drail.eval_schema import headline_numbers
 
 
 def render_model_card(
@@ -53,7 +43,8 @@ def render_model_card(
     has_success = spec.success_metric if spec else True
 
     settings = (eval_info or {}).get("eval_settings", {})
-    pc, ret, n_eval = _eval_numbers(eval_info) if eval_info else (None, None, None)
+    numbers = headline_numbers(eval_info or {})
+    pc, ret, n_eval = numbers["pc_success"], numbers["avg_sum_reward"], numbers["n_episodes"]
     results = []
     if pc is not None and has_success:
         results.append(

@@ -122,9 +122,11 @@ def test_eval_info_schema_and_expert_success():
     assert overall["n_episodes"] == 6
     assert overall["pc_success"] >= 80.0
     episodes = info["per_episode"]
-    assert [e["episode_index"] for e in episodes] == list(range(6))
+    assert [e["episode_ix"] for e in episodes] == list(range(6))
     assert [e["seed"] for e in episodes] == list(range(1000, 1006))
-    assert all(set(e) >= {"episode_index", "seed", "success", "sum_reward", "length"} for e in episodes)
+    assert all(
+        set(e) >= {"episode_ix", "seed", "success", "sum_reward", "max_reward", "length"} for e in episodes
+    )
     # Maze ends the episode on success, so successful episodes are shorter than the horizon.
     assert all(e["length"] < MAZE.horizon for e in episodes if e["success"])
     settings = info["eval_settings"]

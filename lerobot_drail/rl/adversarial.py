@@ -36,7 +36,7 @@ import lerobot_drail
 from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
-from lerobot_drail.evaluation import headline
+from lerobot_drail.eval_schema import headline
 from lerobot_drail.features import observation_features, task_obs_shape
 from lerobot_drail.nn import RunningMeanStd
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
@@ -433,9 +433,9 @@ def _train(cfg: TrainConfig) -> TrainResult:
 
 
 def _eval_record(eval_info: dict[str, Any], env_steps: int) -> dict[str, Any]:
-    from lerobot_drail.evaluation import overall_summary
+    from lerobot_drail.eval_schema import headline_numbers
 
-    return {"env_steps": env_steps, **overall_summary(eval_info)}
+    return {"env_steps": env_steps, **headline_numbers(eval_info)}
 
 
 def _train_headline(record: dict[str, Any], n_episodes: int, success_metric: bool) -> str:

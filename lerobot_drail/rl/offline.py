@@ -31,7 +31,7 @@ from tqdm import tqdm
 from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
-from lerobot_drail.evaluation import headline
+from lerobot_drail.eval_schema import headline
 from lerobot_drail.features import observation_features, task_obs_shape
 from lerobot_drail.nn import flush_denormals_in_step
 from lerobot_drail.rl.adversarial import TrainResult, run_evaluation
@@ -276,6 +276,6 @@ def _train_offline(cfg: TrainConfig) -> TrainResult:
 
 
 def _eval_record(eval_info: dict[str, Any], step: int) -> dict[str, Any]:
-    from lerobot_drail.evaluation import overall_summary
+    from lerobot_drail.eval_schema import headline_numbers
 
-    return {"step": step, **overall_summary(eval_info)}
+    return {"step": step, **headline_numbers(eval_info)}

@@ -173,13 +173,14 @@ def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
         write_json_atomic(copy_path, info)
 
     overall = info["overall"]
-    n_success = sum(info["per_task"][0]["metrics"]["successes"])
+    episodes = info["per_episode"]
+    n_success = sum(e["success"] for e in episodes)
     success = f"{overall['pc_success']:.1f}% ({n_success}/{overall['n_episodes']})"
     if not task.success_metric:
         success += " (not a success-based task: judge it by its return)"
     lines = [
         f"success rate: {success}",
-        f"avg return:   {overall['avg_sum_reward']:.3f} ({_spread(info['per_task'][0]['metrics']['sum_rewards'])})",
+        f"avg return:   {overall['avg_sum_reward']:.3f} ({_spread([e['sum_reward'] for e in episodes])})",
         f"time:         {overall['eval_s']:.1f}s ({overall['n_episodes'] / max(overall['eval_s'], 1e-9):.1f} episodes/s)",
         f"eval_info:    {eval_path}",
     ]

@@ -50,6 +50,8 @@ class PushCommandConfig:
 
 def load_eval_info(cfg: PushCommandConfig, default_path: Path) -> tuple[dict, Path]:
     """The eval_info.json to publish with the checkpoint (`--eval_info`, else `default_path`)."""
+    from lerobot_drail.eval_schema import check_eval_info
+
     path = Path(cfg.eval_info).expanduser() if cfg.eval_info else default_path
     if not path.is_file():
         if cfg.eval_info:
@@ -62,9 +64,7 @@ def load_eval_info(cfg: PushCommandConfig, default_path: Path) -> tuple[dict, Pa
         info = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{path} is not valid JSON: {e}") from e
-    if not isinstance(info, dict) or "overall" not in info:
-        raise ValueError(f"{path} is not an eval_info.json (no 'overall' block)")
-    return info, path
+    return check_eval_info(info, str(path)), path
 
 
 def check_destination(cfg: PushCommandConfig) -> None:
@@ -83,6 +83,7 @@ def check_destination(cfg: PushCommandConfig) -> None:
 def push(cfg: PushCommandConfig) -> str:
     """Publishes the checkpoint described by `cfg` and prints where it went."""
     from lerobot_drail.checkpoint import recorded_task, resolve_checkpoint
+    from lerobot_drail.eval_schema import headline_numbers
     from lerobot_drail.hub import HubError, publish_checkpoint
     from lerobot_drail.repos import local_hub_dir
     from lerobot_drail.tasks import UnknownTaskError, get_task
@@ -110,7 +111,7 @@ def push(cfg: PushCommandConfig) -> str:
         env_type = get_task(recorded_task(ckpt.pretrained_dir) or "").env_type
     except UnknownTaskError:
         env_type = "<env type>"
-    pc = info["overall"].get("pc_success")
+    pc = headline_numbers(info)["pc_success"]
     where = "local hub" if cfg.hub == "local" else "Hugging Face Hub"
     lines = [
         f"published {cfg.checkpoint} as {cfg.repo_id} on the {where}: {location}",
