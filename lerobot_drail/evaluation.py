@@ -1,17 +1,16 @@
-"""Evaluating policies on the tasks: vectorised, seeded rollouts and LeRobot's eval_info schema.
+"""Evaluating policies on the tasks: vectorised, seeded rollouts written in LeRobot's eval_info
+schema (`lerobot_drail.eval_schema`).
 
 `evaluate_policy` runs `n_episodes` episodes over `n_envs` task envs stepped together, with one
 batched `policy.select_action` call per step. Episode `i` always uses env seed `seed + i`, so
 per-episode results do not depend on `n_envs` for a deterministic policy. (A stochastic policy
 draws its noise from torch's global generator, seeded with `seed` inside an isolated RNG scope,
-so results are reproducible for a given `(seed, n_envs)`.)
-
-`load_policy` loads a checkpoint folder, a local-hub repo or a Hugging Face Hub repo.
+so results are reproducible for a given `(seed, n_envs)`.) A checkpoint to evaluate is loaded
+with `lerobot_drail.checkpoint.load_policy`.
 """
 
 from __future__ import annotations
 
-import logging
 import os
 import time
 from dataclasses import dataclass
@@ -20,127 +19,11 @@ from typing import Any
 
 import numpy as np
 import torch
+from lerobot.utils.constants import OBS_IMAGE, OBS_STATE
 from torch import nn
 
-from lerobot_drail.files import check_folder
-from lerobot_drail.hub import Checkpoint, recorded_task, resolve_checkpoint, resolve_pretrained
+from lerobot_drail.eval_schema import build_eval_info, episode_record
 from lerobot_drail.tasks.registry import TaskSpec
-
-logger = logging.getLogger(__name__)
-
-OBS_STATE = "observation.state"
-OBS_IMAGE = "observation.image"
-ACTION = "action"
-
-
-# --- loading ------------------------------------------------------------------------------------
-
-
-def load_policy(
-    path_or_id: str | Path, device: str = "cpu", hub_dir: str | Path | None = None
-) -> tuple[Any, Any, Any, Path]:
-    """Loads a policy and its processors.
-
-    `path_or_id`: a run folder, `<run>/checkpoints/last`, `.../<step>`, `.../pretrained_model`,
-    a local-hub repo id or a Hugging Face Hub repo id.
-    Returns `(policy, preprocessor, postprocessor, checkpoint_dir)` where `checkpoint_dir` is
-    `<run>/checkpoints/<step>` for a run checkpoint, else the folder holding config.json.
-    The policy is in eval mode on `device`.
-    """
-    from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
-    from lerobot.utils.device_utils import is_torch_device_available
-
-    if not is_torch_device_available(device):
-        raise ValueError(f"device {device!r} is not available on this machine")
-    ckpt = resolve_checkpoint(resolve_pretrained(path_or_id, hub_dir=hub_dir))
-    folder = ckpt.pretrained_dir
-    if not (folder / "model.safetensors").is_file():
-        raise FileNotFoundError(f"{folder} has a config.json but no model.safetensors")
-    check_folder(folder)  # truncated weights, invalid JSON: one clear error before loading
-    try:
-        config = PreTrainedConfig.from_pretrained(folder)
-    except Exception as e:  # draccus/JSON errors, unknown policy type
-        raise ValueError(f"cannot read the policy config {folder / 'config.json'}: {_one_line(e)}") from e
-    config.device = device
-    policy_cls = get_policy_class(config.type)
-    try:
-        policy = policy_cls.from_pretrained(folder, config=config, strict=True)
-    except RuntimeError as e:  # missing / unexpected / mis-shaped weights
-        raise ValueError(f"the weights in {folder} do not match its config.json: {_one_line(e)}") from e
-    policy.to(device)
-    policy.eval()
-
-    if (folder / "policy_preprocessor.json").is_file() and (folder / "policy_postprocessor.json").is_file():
-        overrides = {}
-        if _has_step(folder / "policy_preprocessor.json", "device_processor"):
-            overrides = {"device_processor": {"device": device}}
-        preprocessor, postprocessor = make_pre_post_processors(
-            config, pretrained_path=str(folder), preprocessor_overrides=overrides
-        )
-    else:
-        logger.warning("%s has no saved processors; using fresh ones (no dataset statistics)", folder)
-        preprocessor, postprocessor = make_pre_post_processors(config)
-    return policy, preprocessor, postprocessor, ckpt.step_dir or folder
-
-
-def _has_step(pipeline_json: Path, registry_name: str) -> bool:
-    import json
-
-    try:
-        steps = json.loads(pipeline_json.read_text()).get("steps", [])
-    except (OSError, ValueError):
-        return False
-    return any(isinstance(s, dict) and s.get("registry_name") == registry_name for s in steps)
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join((str(exc) or type(exc).__name__).split())
-
-
-def policy_dims(policy_or_config: Any) -> tuple[int | None, int | None]:
-    """(observation.state dim, action dim) of a policy or its config (None if unknown)."""
-    config = getattr(policy_or_config, "config", policy_or_config)
-    inputs = getattr(config, "input_features", {}) or {}
-    outputs = getattr(config, "output_features", {}) or {}
-    obs = inputs.get(OBS_STATE)
-    act = outputs.get(ACTION)
-    return (None if obs is None else int(obs.shape[0]), None if act is None else int(act.shape[0]))
-
-
-def check_policy_task(
-    policy: Any, task: TaskSpec, checkpoint: str | Path, trained_task: str | None = None
-) -> None:
-    """Raises ValueError if the policy's input/output dims do not fit `task`."""
-    obs_dim, act_dim = policy_dims(policy)
-    origin = f"task {trained_task}" if trained_task else "another task"
-    config = getattr(policy, "config", policy)
-    image = (getattr(config, "input_features", {}) or {}).get(OBS_IMAGE)
-    image_shape = None if image is None else tuple(image.shape)
-    expected_image = None if task.image_shape is None else tuple(task.image_shape)
-    if image_shape != expected_image and (image_shape is not None or obs_dim is not None):
-        mine = f"image observations {image_shape}" if image_shape else f"obs dim {obs_dim}"
-        theirs = f"image observations {expected_image}" if expected_image else f"obs dim {task.obs_dim}"
-        raise ValueError(
-            f"checkpoint {checkpoint} was trained for {origin} ({mine}); task {task.name} expects {theirs}"
-        )
-    if obs_dim is not None and obs_dim != task.obs_dim:
-        raise ValueError(
-            f"checkpoint {checkpoint} was trained for {origin} (obs dim {obs_dim}); "
-            f"task {task.name} expects obs dim {task.obs_dim}"
-        )
-    if act_dim is not None and act_dim != task.action_dim:
-        raise ValueError(
-            f"checkpoint {checkpoint} was trained for {origin} (action dim {act_dim}); "
-            f"task {task.name} expects action dim {task.action_dim}"
-        )
-
-
-def checkpoint_task(checkpoint: Checkpoint | str | Path) -> str | None:
-    """The task recorded in a checkpoint (training_summary.json / train_config.json)."""
-    ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else resolve_checkpoint(checkpoint)
-    return recorded_task(ckpt.pretrained_dir)
-
 
 # --- video -------------------------------------------------------------------------------------
 
@@ -373,64 +256,24 @@ def _eval_info(
     elapsed: float,
     video_paths: list[str],
 ) -> dict[str, Any]:
-    n = len(episodes)
-    sum_rewards = [e.sum_reward for e in episodes]
-    max_rewards = [e.max_reward for e in episodes]
-    successes = [e.success for e in episodes]
-    aggregated = {
-        "avg_sum_reward": float(np.mean(sum_rewards)),
-        "avg_max_reward": float(np.mean(max_rewards)),
-        "pc_success": float(np.mean(successes) * 100.0),
-        "n_episodes": n,
-    }
     config = getattr(policy, "config", None)
     stochastic = getattr(config, "stochastic_eval", None)
-    return {
-        "per_task": [
-            {
-                "task_group": task.env_type,
-                "task_id": 0,
-                "metrics": {
-                    "sum_rewards": sum_rewards,
-                    "max_rewards": max_rewards,
-                    "successes": successes,
-                    "video_paths": video_paths,
-                    "predicted_video_paths": [],
-                },
-            }
-        ],
-        "per_group": {task.env_type: {**aggregated, "video_paths": video_paths, "predicted_video_paths": []}},
-        "overall": {
-            **aggregated,
-            "eval_s": elapsed,
-            "eval_ep_s": elapsed / max(n, 1),
-            "video_paths": video_paths,
-            "predicted_video_paths": [],
-        },
-        "per_episode": [
-            {
-                "episode_index": e.index,
-                "seed": e.seed,
-                "success": e.success,
-                "sum_reward": e.sum_reward,
-                "max_reward": e.max_reward,
-                "length": e.length,
-            }
-            for e in episodes
-        ],
-        "eval_settings": {
-            "task": task.name,
-            "gym_id": task.gym_id,
-            "env_type": task.env_type,
-            "n_episodes": n,
-            "seed": seed,
-            "n_envs": n_envs,
-            "options": options,
-            "stochastic": None if stochastic is None else bool(stochastic),
-            "policy_type": getattr(config, "type", type(policy).__name__),
-            "success_metric": task.success_metric,
-        },
+    per_episode = [
+        episode_record(e.index, e.sum_reward, e.max_reward, e.success, e.seed, e.length) for e in episodes
+    ]
+    settings = {
+        "task": task.name,
+        "gym_id": task.gym_id,
+        "env_type": task.env_type,
+        "n_episodes": len(episodes),
+        "seed": seed,
+        "n_envs": n_envs,
+        "options": options,
+        "stochastic": None if stochastic is None else bool(stochastic),
+        "policy_type": getattr(config, "type", type(policy).__name__),
+        "success_metric": task.success_metric,
     }
+    return build_eval_info(per_episode, task.env_type, elapsed, video_paths, settings)
 
 
 class UniformRandomPolicy:
@@ -449,17 +292,3 @@ class UniformRandomPolicy:
     def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         n = next(v for v in batch.values() if isinstance(v, torch.Tensor)).shape[0]
         return self.low + (self.high - self.low) * torch.rand(n, self.low.shape[0], generator=self.generator)
-
-
-def headline(summary: dict[str, Any] | None, success_metric: bool) -> str:
-    """Short text of an `overall_summary` for progress bars: the success rate, or the average
-    return for tasks judged by return."""
-    if summary is None:
-        return "-"
-    return f"{summary['pc_success']:.1f}%" if success_metric else f"{summary['avg_sum_reward']:.1f}"
-
-
-def overall_summary(eval_info: dict[str, Any]) -> dict[str, Any]:
-    """The headline numbers of an eval_info dict (what the trainers log)."""
-    overall = eval_info["overall"]
-    return {k: overall[k] for k in ("pc_success", "avg_sum_reward", "n_episodes")}

@@ -36,14 +36,14 @@ import lerobot_drail
 from lerobot_drail import checkpoint as ckpt
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.load import ExpertTransitions, load_expert_transitions
-from lerobot_drail.evaluation import headline
+from lerobot_drail.eval_schema import headline
+from lerobot_drail.features import observation_features, task_obs_shape
 from lerobot_drail.nn import RunningMeanStd
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.rewards.base import AdversarialRewardModel
 from lerobot_drail.rl.ppo import PPOHyperparameters, ppo_loss, ppo_update, scale_by_return_std
 from lerobot_drail.rl.rollout import Rollout, RolloutCollector
 from lerobot_drail.tasks import TaskSpec, get_task
-from lerobot_drail.vision import observation_features, task_obs_shape
 
 logger = logging.getLogger(__name__)
 
@@ -270,9 +270,9 @@ def _train(cfg: TrainConfig) -> TrainResult:
     recent: list[dict[str, float]] = []  # the window of recent episodes behind the train_* metrics
     if resume_from is not None:
         ckpt.check_same_config(resume_from, cfg)
-        ckpt.load_weights_into(policy, resume_from / ckpt.PRETRAINED_MODEL)
+        ckpt.load_weights_into(policy, resume_from / ckpt.PRETRAINED_MODEL_DIR)
         if reward_model is not None:
-            ckpt.load_weights_into(reward_model, resume_from / ckpt.REWARD_MODEL)
+            ckpt.load_weights_into(reward_model, resume_from / ckpt.REWARD_MODEL_DIR)
         tensors, state = ckpt.load_training_state(
             resume_from, optimizers, keys=("iteration", "wall_time_s", "collector")
         )
@@ -433,9 +433,9 @@ def _train(cfg: TrainConfig) -> TrainResult:
 
 
 def _eval_record(eval_info: dict[str, Any], env_steps: int) -> dict[str, Any]:
-    from lerobot_drail.evaluation import overall_summary
+    from lerobot_drail.eval_schema import headline_numbers
 
-    return {"env_steps": env_steps, **overall_summary(eval_info)}
+    return {"env_steps": env_steps, **headline_numbers(eval_info)}
 
 
 def _train_headline(record: dict[str, Any], n_episodes: int, success_metric: bool) -> str:

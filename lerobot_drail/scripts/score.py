@@ -104,14 +104,15 @@ def validate(cfg: ScoreCommandConfig) -> None:
 def resolve_reward_dir(path: str, hub_dir: str | None) -> Path:
     """The folder holding the reward model's config.json: `path` itself, or the `reward_model/`
     of a run, checkpoint or published repo."""
-    from lerobot_drail.hub import REWARD_DIR, resolve_checkpoint, resolve_pretrained
+    from lerobot_drail.checkpoint import REWARD_MODEL_DIR, resolve_checkpoint
+    from lerobot_drail.repos import resolve_pretrained
 
     folder = resolve_pretrained(path, hub_dir)
     config = folder / "config.json"
     if config.is_file() and _is_reward_config(config):
         return folder
-    if (folder / REWARD_DIR / "config.json").is_file():
-        return folder / REWARD_DIR
+    if (folder / REWARD_MODEL_DIR / "config.json").is_file():
+        return folder / REWARD_MODEL_DIR
     reward_dir = resolve_checkpoint(folder).reward_dir
     if reward_dir is None:
         raise FileNotFoundError(f"{path} has no reward model (no reward_model/ with a config.json)")
@@ -213,7 +214,7 @@ def write_scored_copy(
     from lerobot.datasets.compute_stats import get_feature_stats
     from lerobot.datasets.dataset_tools import add_features
 
-    from lerobot_drail.data.record import write_atomically
+    from lerobot_drail.data.writer import write_atomically
 
     feature = {"dtype": "float32", "shape": (1,), "names": None}
 
@@ -250,7 +251,7 @@ def card_section(
 def score(cfg: ScoreCommandConfig) -> None:
     """Scores the dataset of `cfg` and writes the scored copy."""
     import lerobot_drail  # noqa: F401  (registers the reward model types)
-    from lerobot_drail.data.record import check_destination
+    from lerobot_drail.data.writer import check_destination
     from lerobot_drail.rewards.scoring import make_adversarial_frame_scorer
 
     validate(cfg)
