@@ -29,7 +29,8 @@ from lerobot.rewards.pretrained import PreTrainedRewardModel
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 from torch import Tensor
 
-from lerobot_drail.nn import RunningMeanStd, flush_denormals_in_step, make_obs_normalizer, mlp
+from lerobot_drail.nn import RunningMeanStd, make_obs_normalizer, mlp
+from lerobot_drail.optim import RMSpropConfig, build_optimizer
 from lerobot_drail.vision import (
     ConvMLP,
     image_shape_of,
@@ -81,6 +82,8 @@ class AdversarialRewardConfig(RewardModelConfig):
             raise ValueError(f"reward_model.reward_type must be 'airl' or 'gail', got {self.reward_type!r}")
 
     def get_optimizer_preset(self) -> OptimizerConfig:
+        if self.optimizer == "rmsprop":
+            return RMSpropConfig(lr=self.learning_rate, grad_clip_norm=1e9)
         return AdamConfig(lr=self.learning_rate, grad_clip_norm=1e9)
 
     def set_dims(self, obs_dim: int | Sequence[int], action_dim: int) -> None:
@@ -142,12 +145,15 @@ class AdversarialRewardModel(PreTrainedRewardModel):
         config.validate_features()
         self.config = config
         self.is_image = config.image_shape is not None
-        if self.is_image:
-            self.obs_normalizer = make_obs_normalizer(config.obs_shape)
-        else:
-            self.obs_normalizer = RunningMeanStd(config.obs_dim, clip=config.obs_clip)
+        self.obs_normalizer = make_obs_normalizer(config.obs_shape, clip=config.obs_clip)
         # Running statistics of the discounted reward return (used when normalize_reward).
         self.return_normalizer = RunningMeanStd((), clip=None)
+
+    def share_obs_normalizer(self, normalizer: torch.nn.Module) -> None:
+        """Normalise observations with `normalizer`, the policy's (which the rollouts update), so
+        that the discriminator judges states exactly as the policy saw them; its buffers are then
+        saved with both models."""
+        self.obs_normalizer = normalizer
 
     # --- inputs -------------------------------------------------------------------------------
     def model_input(self, obs_n: Tensor, actions: Tensor) -> Tensor:
@@ -236,10 +242,9 @@ class AdversarialRewardModel(PreTrainedRewardModel):
         )
 
     def make_optimizer(self) -> torch.optim.Optimizer:
+        """The config's optimizer preset over the trainable parameters, flushing denormals."""
         params = [p for p in self.parameters() if p.requires_grad]
-        if self.config.optimizer == "rmsprop":
-            return flush_denormals_in_step(torch.optim.RMSprop(params, lr=self.config.learning_rate))
-        return flush_denormals_in_step(torch.optim.Adam(params, lr=self.config.learning_rate, fused=True))
+        return build_optimizer(params, self.config.get_optimizer_preset(), flush_denormals=True)
 
     def push_model_to_hub(self, cfg, *args: Any, **kwargs: Any) -> None:  # noqa: D401
         """Not supported: publish reward models with `lerobot-drail-push`."""

@@ -9,7 +9,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import nn
 
-from lerobot_drail.nn import ACTIVATIONS, RunningMeanStd, make_obs_normalizer
+from lerobot_drail.nn import ACTIVATIONS, make_obs_normalizer
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.vision import CNNEncoder, orthogonal_conv_init_
 
@@ -62,12 +62,13 @@ class PPOPolicy(PreTrainedPolicy):
         action_dim = config.output_features[ACTION].shape[0]
         image_shape = config.image_shape
         self.encoder: CNNEncoder | None = None
+        self.obs_normalizer = make_obs_normalizer(
+            image_shape or config.input_features[OBS_STATE].shape, clip=config.obs_clip
+        )
         if image_shape is None:
             obs_dim = config.input_features[OBS_STATE].shape[0]
-            self.obs_normalizer = RunningMeanStd(obs_dim, clip=config.obs_clip)
         else:
             # Actor and critic share the CNN (the usual pixel PPO); their MLPs stay separate.
-            self.obs_normalizer = make_obs_normalizer(image_shape)
             self.encoder = CNNEncoder(image_shape, config.cnn_feature_dim)
             orthogonal_conv_init_(self.encoder)
             obs_dim = config.cnn_feature_dim
