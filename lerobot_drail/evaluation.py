@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 from torch import nn
 
 from lerobot_drail.files import check_folder
@@ -27,10 +28,6 @@ from lerobot_drail.hub import Checkpoint, recorded_task, resolve_checkpoint, res
 from lerobot_drail.tasks.registry import TaskSpec
 
 logger = logging.getLogger(__name__)
-
-OBS_STATE = "observation.state"
-OBS_IMAGE = "observation.image"
-ACTION = "action"
 
 
 # --- loading ------------------------------------------------------------------------------------
@@ -241,7 +238,7 @@ def evaluate_policy(
     _check_markov(policy)
     n_videos = min(n_videos, n_episodes)
     n_envs = min(n_envs, n_episodes)
-    opts = {**task.train_options, **(options or {})}
+    opts = task.env_options(options)
     if n_videos:
         os.environ.setdefault("MUJOCO_GL", "egl")  # read when the first offscreen renderer is made
     render_mode = "rgb_array" if n_videos else None

@@ -34,7 +34,7 @@ COLUMN = "score.drail"
 
 def random_dataset(task, root: Path, n_episodes: int, seed: int) -> None:
     """`n_episodes` episodes of a uniformly random policy (env seeds `seed`, `seed + 1`, ...)."""
-    env = task.make_env(**task.train_options)
+    env = task.build_env()
     rng = np.random.default_rng(seed)
     episodes = []
     for k in range(n_episodes):

@@ -1,7 +1,7 @@
 """Load an expert LeRobotDataset v3 folder into tensors, in one pass.
 
-The parquet files are read directly with pyarrow, which needs neither LeRobot's reader (slow
-to import) nor the network. The layout read is the one
+The parquet files are read directly with pyarrow, which needs neither LeRobot's reader nor the
+network. The layout read is the one
 `LeRobotDataset` writes (`meta/info.json`, `data/chunk-*/file-*.parquet`).
 """
 
@@ -16,6 +16,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
+from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_drail.data.images import IMAGE_KEY, decode_images
 
@@ -23,9 +25,6 @@ if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec
 
 
-CODEBASE_VERSION = "v3.0"
-OBS_KEY = "observation.state"
-ACTION_KEY = "action"
 SUCCESS_KEY = "next.success"
 
 
@@ -79,19 +78,19 @@ def load_expert_transitions(
     check_fraction(fraction)
     info = _read_info(root, task)
     features = info.get("features", {})
-    is_image = task.is_image if task is not None else IMAGE_KEY in features and OBS_KEY not in features
-    obs_key = IMAGE_KEY if is_image else OBS_KEY
-    required = [obs_key, ACTION_KEY, "episode_index", "index"] + ([SUCCESS_KEY] if trim_at_success else [])
+    is_image = task.is_image if task is not None else IMAGE_KEY in features and OBS_STATE not in features
+    obs_key = IMAGE_KEY if is_image else OBS_STATE
+    required = [obs_key, ACTION, "episode_index", "index"] + ([SUCCESS_KEY] if trim_at_success else [])
     missing = [key for key in required if key not in features]
     if missing:
         raise DatasetError(f"dataset {root} lacks the required feature(s) {', '.join(missing)}")
     image_shape = _image_shape(root, features, task) if is_image else None
-    obs_dim = None if is_image else _feature_dim(root, features, OBS_KEY)
-    action_dim = _feature_dim(root, features, ACTION_KEY)
+    obs_dim = None if is_image else _feature_dim(root, features, OBS_STATE)
+    action_dim = _feature_dim(root, features, ACTION)
     if task is not None:
         for key, dim, expected in (
-            (OBS_KEY, obs_dim, None if is_image else task.obs_dim),
-            (ACTION_KEY, action_dim, task.action_dim),
+            (OBS_STATE, obs_dim, None if is_image else task.obs_dim),
+            (ACTION, action_dim, task.action_dim),
         ):
             if dim != expected:
                 raise DatasetError(
@@ -105,10 +104,10 @@ def load_expert_transitions(
         except ValueError as e:
             raise DatasetError(f"dataset {root} has unreadable {IMAGE_KEY} frames: {e}") from None
     else:
-        obs = _matrix(root, table, OBS_KEY, obs_dim)
-    actions = _matrix(root, table, ACTION_KEY, action_dim)
+        obs = _matrix(root, table, OBS_STATE, obs_dim)
+    actions = _matrix(root, table, ACTION, action_dim)
     episode = table.column("episode_index").to_numpy().astype(np.int64)
-    for key, values in ((OBS_KEY, None if is_image else obs), (ACTION_KEY, actions)):
+    for key, values in ((OBS_STATE, None if is_image else obs), (ACTION, actions)):
         if values is None:
             continue
         bad = ~np.isfinite(values).all(axis=1)

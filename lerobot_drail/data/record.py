@@ -20,13 +20,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 import lerobot_drail
 
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec
 
-CODEBASE_VERSION = "v3.0"
 NEXT_OBS_KEY = "next.observation.state"
 OVERWRITE_FLAG = "--overwrite=true"
 
@@ -142,7 +142,7 @@ def record_expert_dataset(
     check_destination(root, overwrite)
     template = _card_template(task)
 
-    env_options = {**task.record_options, **(options or {})}
+    env_options = task.env_options(options, record=True)
     env = task.make_env(**env_options)
     try:
         expert = task.make_expert(seed=seed, **(expert_kwargs or {}))

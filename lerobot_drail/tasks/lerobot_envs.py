@@ -139,7 +139,7 @@ def make_lerobot_env(
     """Gym entry point: the task env with `train_options` (overridden by `options`), dict obs
     (`canonical`: LeRobot 0.7's simulator form, see `CanonicalObservation`)."""
     task = get_task(task_name)
-    env = task.make_env(render_mode=render_mode, **{**task.train_options, **options})
+    env = task.build_env(options, render_mode=render_mode)
     if canonical:
         return CanonicalObservation(env)
     return PixelsObservation(env) if task.is_image else AgentPosObservation(env)
@@ -177,7 +177,7 @@ class DrailEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict[str, Any]:
-        return {"render_mode": self.render_mode, **self.spec.train_options, **self.options}
+        return {"render_mode": self.render_mode, **self.spec.env_options(self.options)}
 
     def sim_settings(self) -> dict[str, Any]:
         """LeRobot 0.7's description of the simulator: the `gym` integration on our gym id, with

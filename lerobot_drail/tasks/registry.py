@@ -33,7 +33,8 @@ class TaskSpec:
 
     `make_env(render_mode=None, **options)` builds one env; `options` are task levels such as
     the Maze expert coverage. `record_options` are the defaults used when recording expert
-    demonstrations, `train_options` those of training and evaluation.
+    demonstrations, `train_options` those of training and evaluation; `build_env` and
+    `make_batched_env` merge them with a caller's options (`env_options`).
     """
 
     name: str
@@ -95,9 +96,21 @@ class TaskSpec:
                 f"known: {', '.join(sorted(known)) or '(none)'}"
             )
 
+    def env_options(self, options: dict[str, Any] | None = None, record: bool = False) -> dict[str, Any]:
+        """The options an env is built with: `record_options` when recording demonstrations
+        (`record`), else `train_options` (training and evaluation), overridden by `options`."""
+        return {**(self.record_options if record else self.train_options), **(options or {})}
+
+    def build_env(
+        self, options: dict[str, Any] | None = None, record: bool = False, render_mode: str | None = None
+    ) -> TaskEnv:
+        """One env with `env_options(options, record)`."""
+        extra = {} if render_mode is None else {"render_mode": render_mode}
+        return self.make_env(**extra, **self.env_options(options, record))
+
     def make_batched_env(self, num_envs: int, **options: Any) -> BatchedEnv:
-        opts = {**self.train_options, **options}
-        envs = [self.make_env(**opts) for _ in range(num_envs)]
+        """`num_envs` training envs (`build_env(options)`) stepped together."""
+        envs = [self.build_env(options) for _ in range(num_envs)]
         return (self.batched_env or BatchedEnv)(envs)
 
 
