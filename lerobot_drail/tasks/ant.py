@@ -42,16 +42,23 @@ for training an expert that walks rather than tumbles; neither is part of the pa
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
-import gymnasium
 import mujoco
 import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
 
 from lerobot_drail.experts import policy_expert
+from lerobot_drail.tasks.ant_layout import (
+    ACTION_NAMES,
+    ANT_XML,
+    CONTACT_SLICE,
+    GOAL_SLICE,
+    OBS_DIM,
+    OBS_NAMES,
+)
+from lerobot_drail.tasks.ant_symmetry import element_for_goal
 from lerobot_drail.tasks.base import TaskEnv, get_mujoco_state, set_mujoco_state
 from lerobot_drail.tasks.registry import TaskSpec, register_task
 
@@ -64,7 +71,6 @@ NOISE_LEVELS = (0.0, 0.01, 0.03, 0.05)
 CTRL_COST = 0.05
 SUCCESS_BONUS = 10.0
 RESET_VELOCITY_NOISE = 0.005  # the authors' reset: qvel ~ U(-0.005, 0.005)
-ANT_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets", "ant.xml")
 # A top-down-ish view of the half circle (the goal is drawn as a sphere of the success radius).
 CAMERA = {
     "trackbodyid": -1,
@@ -73,34 +79,6 @@ CAMERA = {
     "azimuth": 90.0,
     "lookat": np.array([0.0, 2.0, 0.0]),
 }
-
-
-def _names(model: mujoco.MjModel) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """(observation names, action names) from the ant model."""
-    joints = [model.joint(i).name for i in range(1, model.njnt)]  # the hinges after the free root
-    # Each unnamed body is a lower leg carrying one ankle joint: name it after that joint.
-    bodies = [
-        model.body(b).name or f"{model.joint(model.body_jntadr[b]).name}_link" for b in range(1, model.nbody)
-    ]
-    obs = (
-        "torso_z",
-        *(f"torso_q{c}" for c in "wxyz"),
-        *(f"{j}_angle" for j in joints),
-        *(f"torso_v{c}" for c in "xyz"),
-        *(f"torso_w{c}" for c in "xyz"),
-        *(f"{j}_velocity" for j in joints),
-        *(f"contact_{b}_{c}" for b in bodies for c in ("tx", "ty", "tz", "fx", "fy", "fz")),
-        "goal_rel_x",
-        "goal_rel_y",
-    )
-    actions = tuple(f"{model.joint(model.actuator_trnid[i, 0]).name}_torque" for i in range(model.nu))
-    return obs, actions
-
-
-OBS_NAMES, ACTION_NAMES = _names(mujoco.MjModel.from_xml_path(ANT_XML))
-OBS_DIM = len(OBS_NAMES)
-GOAL_SLICE = slice(OBS_DIM - 2, OBS_DIM)
-CONTACT_SLICE = slice(27, OBS_DIM - 2)
 
 
 def check_noise(noise: float) -> float:
@@ -233,12 +211,6 @@ class AntReachEnv(TaskEnv):
         self.found_goal = bool(state.get("found_goal", False))
 
 
-def _element_for_goal(obs: np.ndarray):
-    from lerobot_drail.tasks.ant_symmetry import element_for_goal  # it imports this module
-
-    return element_for_goal(obs)
-
-
 ANT_REACH = register_task(
     TaskSpec(
         name="ant_reach",
@@ -255,7 +227,7 @@ ANT_REACH = register_task(
         # into the 45-degree sector where the trained policy is best (tasks/ant_symmetry.py).
         make_expert=policy_expert(
             "ant_reach",
-            symmetry=_element_for_goal,
+            symmetry=element_for_goal,
             symmetry_note="acting through the ant's eight symmetries, which turn each episode's goal "
             "direction into the 135-180 degree sector where the policy is best",
         ),

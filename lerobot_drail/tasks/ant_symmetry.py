@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lerobot_drail.tasks.ant import ACTION_NAMES, OBS_NAMES
+from lerobot_drail.tasks.ant_layout import ACTION_NAMES, OBS_NAMES
 
 # Legs 1..4 sit at 45, 135, 225 and 315 degrees around the torso (ant.xml), with their bodies:
 LEG_BODIES = {
