@@ -3,7 +3,7 @@
     python scripts/export_expert.py --task walker --run outputs/experts/walker/seed1 --episodes 20
 
 1. evaluates the run's last checkpoint (or `--checkpoint NAME`) as the task's expert, the way
-   `lerobot-drail-convert` records with it (`experts.evaluate_expert`: mean action, through the
+   `lerobot-drail-convert` records with it (`data.expert_eval.evaluate_expert`: mean action, through the
    task's symmetry if its expert has one), on `--episodes` seeded episodes (seeds from 5000, at
    the demonstration options `task.record_options`), next to a uniform-random policy on the
    same episodes;
@@ -29,8 +29,9 @@ import torch
 import yaml
 
 import lerobot_drail  # noqa: F401
+from lerobot_drail.data.expert_eval import evaluate_expert
 from lerobot_drail.evaluation import UniformRandomPolicy, evaluate_policy
-from lerobot_drail.experts import evaluate_expert, export_expert
+from lerobot_drail.experts import export_expert
 from lerobot_drail.tasks import get_task
 
 EVAL_ENVS = 10  # the random baseline's batching
@@ -164,7 +165,7 @@ def main() -> None:
             "seeds": f"{args.seed}..{args.seed + args.episodes - 1}",
             "options": options,
             "action": "Gaussian mean",
-            "runner": "expert",  # experts.evaluate_expert, one env, as the recorder acts
+            "runner": "expert",  # data.expert_eval.evaluate_expert, one env, as the recorder acts
             **({"symmetry": expert.symmetry_note} if expert.symmetry is not None else {}),
             "replay_episodes": REPLAY_EPISODES,
             "n_envs": EVAL_ENVS,

@@ -37,7 +37,8 @@ class PolicyExpert:
     task's symmetry group (with `observation(obs)` and `action_back(action)`, e.g.
     `lerobot_drail.tasks.ant_symmetry.element_for_goal`), the policy acts on the mapped copy
     of every observation of that episode and its action is mapped back; `symmetry_note` says so
-    in dataset cards."""
+    in dataset cards; `success_metric` (the task's) says whether its summary quotes the success
+    rate."""
 
     def __init__(
         self,
@@ -47,6 +48,7 @@ class PolicyExpert:
         path: str | Path | None = None,
         symmetry: Callable[[np.ndarray], Any] | None = None,
         symmetry_note: str = "",
+        success_metric: bool = True,
     ):
         from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 
@@ -65,6 +67,7 @@ class PolicyExpert:
         self.generator = torch.Generator().manual_seed(seed)
         self.symmetry = symmetry
         self.symmetry_note = symmetry_note
+        self.success_metric = success_metric
         self._episode_map: Any = None
 
     @property
@@ -72,11 +75,9 @@ class PolicyExpert:
         """One line for dataset cards: how the expert was trained and what it measured."""
         if not self.info:
             return f"a PPO policy loaded from {self.folder.name}/"
-        from lerobot_drail.tasks.registry import get_task  # the tasks import this module
-
         ev = self.info["evaluation"]["expert"]
         scored = f"return {ev['return_mean']:.1f} ± {ev['return_std']:.1f}"
-        if get_task(self.info["task"]).success_metric:
+        if self.success_metric:
             scored += f" and success {ev['pc_success']:.1f} %"
         acting = f" ({self.symmetry_note})" if self.symmetry is not None and self.symmetry_note else ""
         return (
@@ -104,44 +105,14 @@ class PolicyExpert:
         return self._episode_map.action_back(action) if self.symmetry is not None else action
 
 
-def evaluate_expert(
-    expert: Any, task: Any, n_episodes: int, seed: int, options: dict[str, Any] | None = None
-) -> dict[str, Any]:
-    """Episodes with seeds `seed`..`seed + n_episodes - 1` of `expert` (reset / act, one env),
-    as `lerobot-drail-convert` records them; `per_episode` and `overall` as in
-    `lerobot_drail.evaluation.evaluate_policy`."""
-    from lerobot_drail.data.record import rollout  # the recorder imports the tasks, which import this
-
-    env = task.make_env(**{**task.train_options, **(options or {})})
-    try:
-        episodes = [rollout(task, env, expert, seed + k) for k in range(n_episodes)]
-    finally:
-        env.close()
-    per_episode = [
-        {
-            "episode_ix": k,
-            "seed": seed + k,
-            "sum_reward": float(ep.rewards.sum()),
-            "success": bool(ep.success.any()),
-            "length": len(ep),
-        }
-        for k, ep in enumerate(episodes)
-    ]
-    return {
-        "per_episode": per_episode,
-        "overall": {
-            "n_episodes": n_episodes,
-            "pc_success": 100.0 * float(np.mean([e["success"] for e in per_episode])),
-            "avg_sum_reward": float(np.mean([e["sum_reward"] for e in per_episode])),
-        },
-    }
-
-
 def policy_expert(
-    task_name: str, symmetry: Callable[[np.ndarray], Any] | None = None, symmetry_note: str = ""
+    task_name: str,
+    symmetry: Callable[[np.ndarray], Any] | None = None,
+    symmetry_note: str = "",
+    success_metric: bool = True,
 ) -> Callable[..., PolicyExpert]:
     """The `TaskSpec.make_expert` of a task whose expert is a committed trained policy
-    (`symmetry`, `symmetry_note`: as in `PolicyExpert`)."""
+    (`symmetry`, `symmetry_note`, `success_metric`: as in `PolicyExpert`)."""
 
     def make(seed: int = 0, stochastic: bool = False, path: str | Path | None = None) -> PolicyExpert:
         return PolicyExpert(
@@ -151,6 +122,7 @@ def policy_expert(
             path=path,
             symmetry=symmetry,
             symmetry_note=symmetry_note,
+            success_metric=success_metric,
         )
 
     return make

@@ -85,7 +85,7 @@ WALKER = register_task(
         fps=125,
         robot_type="walker2d",
         make_env=WalkerEnv,
-        make_expert=policy_expert("walker"),
+        make_expert=policy_expert("walker", success_metric=False),
         success_metric=False,
         default_episodes=5,
         demo_min_return=DEMO_MIN_RETURN,
