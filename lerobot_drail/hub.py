@@ -569,7 +569,9 @@ def resolve_dataset_root(ref: str | Path) -> Path:
     if _looks_like_repo_id(str(ref)):
         from lerobot.utils.constants import HF_LEROBOT_HOME
 
-        candidate = Path(HF_LEROBOT_HOME) / str(ref)
+        from lerobot_drail.configs import default_dataset_root
+
+        candidate = default_dataset_root(str(ref))
         if candidate.is_dir():
             return candidate
         raise FileNotFoundError(f"dataset {ref} is neither a folder nor a dataset in {HF_LEROBOT_HOME}")

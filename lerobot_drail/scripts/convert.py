@@ -26,6 +26,7 @@ from pathlib import Path
 from lerobot.configs import parser
 
 from lerobot_drail import locks
+from lerobot_drail.configs import default_dataset_repo_id, default_dataset_root
 from lerobot_drail.scripts._cli import CommandError, cli_entry, import_task_modules
 from lerobot_drail.tasks.registry import TaskSpec, get_task, task_names
 
@@ -78,15 +79,13 @@ def resolve_repo_id(cfg: ConvertConfig) -> str:
     if cfg.source:
         stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(cfg.source).stem).strip("._-") or "original"
         return f"lerobot_drail/{cfg.task}_{stem}"
-    return f"lerobot_drail/{cfg.task}_expert"
+    return default_dataset_repo_id(cfg.task)
 
 
 def resolve_root(cfg: ConvertConfig) -> Path:
     if cfg.root:
         return Path(cfg.root).expanduser()
-    from lerobot.utils.constants import HF_LEROBOT_HOME
-
-    return HF_LEROBOT_HOME / resolve_repo_id(cfg)
+    return default_dataset_root(resolve_repo_id(cfg))
 
 
 def load_task(name: str) -> TaskSpec:

@@ -146,11 +146,11 @@ def load_reward_model(reward_dir: Path, device: str) -> Any:
 def load_source(cfg: DatasetRef) -> Any:
     """The source LeRobotDataset (local folder, or downloaded into $HF_LEROBOT_HOME)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from lerobot.utils.constants import HF_LEROBOT_HOME
 
+    from lerobot_drail.configs import default_dataset_root
     from lerobot_drail.data.load import default_repo_id
 
-    root = Path(cfg.root).expanduser() if cfg.root else HF_LEROBOT_HOME / str(cfg.repo_id)
+    root = Path(cfg.root).expanduser() if cfg.root else default_dataset_root(str(cfg.repo_id))
     repo_id = cfg.repo_id or default_repo_id(root)
     if cfg.root and not (root / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"{root} is not a LeRobot dataset (no meta/info.json)")
