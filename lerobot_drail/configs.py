@@ -12,7 +12,43 @@ from lerobot.configs.policies import PreTrainedConfig
 
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.rewards.drail.configuration_drail import DrailConfig
-from lerobot_drail.rl.ppo import PPOHyperparameters
+
+
+@dataclass
+class PPOHyperparameters:
+    """The PPO settings of the paper (method-facts section 3); the learning rate, Adam eps and
+    gradient-norm clip are the policy config's `optimizer_lr`, `optimizer_eps`, `grad_clip_norm`."""
+
+    n_envs: int = 32
+    n_steps: int = 128
+    n_epochs: int = 5
+    n_minibatches: int = 32
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    clip_value_loss: bool = True
+    value_coef: float = 0.5
+    entropy_coef: float = 1e-4
+    normalize_advantages: bool = True
+    linear_lr_decay: bool = True
+    # RL on the environment's reward (no reward model): divide each reward by the running std
+    # of the discounted return, then clip to +-env_reward_clip (CleanRL's NormalizeReward).
+    normalize_env_reward: bool = True
+    env_reward_clip: float | None = 10.0
+    # Stop an update's remaining epochs once the mean minibatch KL to the rollout policy of an
+    # epoch exceeds this (CleanRL's target_kl); None runs every epoch.
+    target_kl: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.target_kl is not None and not self.target_kl > 0:
+            raise ValueError(f"ppo.target_kl must be positive or null, got {self.target_kl}")
+        for name in ("n_envs", "n_steps", "n_epochs", "n_minibatches"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"ppo.{name} must be positive, got {getattr(self, name)}")
+        if (self.n_envs * self.n_steps) % self.n_minibatches:
+            raise ValueError(
+                f"ppo.n_minibatches ({self.n_minibatches}) must divide n_envs * n_steps ({self.n_envs * self.n_steps})"
+            )
 
 
 def default_dataset_repo_id(task: str) -> str:

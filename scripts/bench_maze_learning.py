@@ -102,8 +102,9 @@ def untrained_baseline(config: str, seeds: list[int]) -> list[float]:
 
     import lerobot_drail  # noqa: F401
     from lerobot_drail.configs import TrainConfig
-    from lerobot_drail.rl.adversarial import configure_models, run_evaluation
     from lerobot_drail.tasks import get_task
+    from lerobot_drail.training.online import configure_models
+    from lerobot_drail.training.run import run_evaluation
 
     torch.set_num_threads(1)
     values = []

@@ -26,11 +26,11 @@ import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
 import lerobot_drail  # noqa: F401
+from lerobot_drail.optim import build_optimizer
 from lerobot_drail.policies.bc.configuration_bc import BCConfig
 from lerobot_drail.policies.bc.modeling_bc import BCPolicy
 from lerobot_drail.policies.diffusion_mlp.configuration_diffusion_mlp import DiffusionMLPConfig
 from lerobot_drail.policies.diffusion_mlp.modeling_diffusion_mlp import DiffusionMLPPolicy
-from lerobot_drail.rl.offline import build_optimizer
 
 FEATURES = {
     "input_features": {"observation.state": PolicyFeature(FeatureType.STATE, (6,))},
@@ -48,7 +48,9 @@ KINDS = {
 def make_optimizer(policy, kind: str) -> torch.optim.Optimizer:
     if kind == "preset":
         return policy.config.get_optimizer_preset().build(policy.get_optim_params())
-    return build_optimizer(policy, flush_denormals=kind == "fused_flush")
+    return build_optimizer(
+        policy.get_optim_params(), policy.config.get_optimizer_preset(), flush_denormals=kind == "fused_flush"
+    )
 
 
 def steps_per_s(policy, optimizer: torch.optim.Optimizer, data: dict, steps: int) -> float:

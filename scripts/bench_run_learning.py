@@ -54,9 +54,10 @@ def baselines(config_path: str, overrides: list[str], metric: str) -> dict[str, 
     import lerobot_drail  # noqa: F401
     from lerobot_drail.configs import TrainConfig
     from lerobot_drail.evaluation import UniformRandomPolicy
-    from lerobot_drail.rl.adversarial import configure_models, run_evaluation
-    from lerobot_drail.rl.offline import configure_offline_policy
     from lerobot_drail.tasks import get_task
+    from lerobot_drail.training.offline import configure_offline_policy
+    from lerobot_drail.training.online import configure_models
+    from lerobot_drail.training.run import run_evaluation
 
     torch.set_num_threads(1)
     with draccus.config_type("json" if str(config_path).endswith(".json") else "yaml"):

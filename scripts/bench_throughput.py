@@ -27,17 +27,8 @@ import torch
 
 import lerobot_drail  # noqa: F401
 from lerobot_drail.configs import TrainConfig
-from lerobot_drail.nn import RunningMeanStd
-from lerobot_drail.rl.adversarial import (
-    configure_models,
-    env_rewards,
-    load_expert,
-    relabel_rewards,
-    update_discriminator,
-)
-from lerobot_drail.rl.ppo import ppo_loss, ppo_update
-from lerobot_drail.rl.rollout import RolloutCollector
 from lerobot_drail.tasks import get_task
+from lerobot_drail.training.online import OnlineLoop
 
 
 def raw_rate(envs, steps: int, rng: np.random.Generator) -> float:
@@ -68,51 +59,23 @@ def main() -> None:
     hp = cfg.ppo
     rng = np.random.default_rng(0)
 
-    expert = load_expert(cfg, task) if cfg.reward_model is not None else None
-    policy, reward_model = configure_models(cfg, task)
-    envs = task.make_batched_env(hp.n_envs)
-    collector = RolloutCollector(envs, policy, hp.n_steps, seed=0)
-    policy_opt = torch.optim.Adam(
-        policy.parameters(), lr=cfg.policy.optimizer_lr, eps=cfg.policy.optimizer_eps, fused=True
-    )
-    disc_opt = reward_model.make_optimizer() if reward_model is not None else None
-    running_return = torch.zeros(hp.n_envs)
-    env_return_normalizer = RunningMeanStd((), clip=None)
+    cfg.seed = 0
+    loop = OnlineLoop(cfg, task)
     raw_envs = task.make_batched_env(hp.n_envs)
     raw_envs.reset(seed=1)
     sync = gym.vector.SyncVectorEnv(
-        [lambda: task.make_env(**task.train_options) for _ in range(hp.n_envs)],
+        [task.build_env for _ in range(hp.n_envs)],
         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
     )
     sync.reset(seed=2)
-
-    loss_fn = torch.compile(ppo_loss, dynamic=False) if cfg.compile else ppo_loss
 
     def train_round(n: int) -> dict[str, float]:
         phases = {"rollout": 0.0, "discriminator": 0.0, "relabel": 0.0, "ppo": 0.0}
         start = time.perf_counter()
         for _ in range(n):
-            t0 = time.perf_counter()
-            rollout = collector.collect()
-            t1 = time.perf_counter()
-            if reward_model is None:
-                t2 = time.perf_counter()
-                env_rewards(rollout, hp, running_return, env_return_normalizer)
-            else:
-                update_discriminator(
-                    reward_model,
-                    disc_opt,
-                    policy.obs_normalizer.normalize(expert.obs),
-                    expert.actions,
-                    rollout,
-                )
-                t2 = time.perf_counter()
-                relabel_rewards(reward_model, rollout, running_return)
-            t3 = time.perf_counter()
-            ppo_update(policy, policy_opt, rollout, hp, loss_fn)
-            t4 = time.perf_counter()
-            for k, dt in zip(phases, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
-                phases[k] += dt / n
+            record = loop.iteration()
+            for k in phases:
+                phases[k] += record[f"time_{k}_s"] / n
         phases["steps_per_s"] = n * hp.n_envs * hp.n_steps / (time.perf_counter() - start)
         return phases
 

@@ -26,7 +26,7 @@ from lerobot_drail.rewards.gail.configuration_gail import GAILConfig, GAILGPConf
 from lerobot_drail.rewards.gail.modeling_gail import GAILGPRewardModel, GAILRewardModel
 from lerobot_drail.rewards.wail.configuration_wail import WAILConfig
 from lerobot_drail.rewards.wail.modeling_wail import WAILRewardModel
-from lerobot_drail.rl.offline import train_offline
+from lerobot_drail.training.offline import train_offline
 
 
 def make_rm(config_cls, obs_dim=6, action_dim=2, **kwargs):
@@ -410,7 +410,7 @@ def test_train_command_dispatches_offline(maze_dataset, tmp_path):
 
 @pytest.mark.parametrize("method", ["gail", "gail_gp", "wail", "diffail"])
 def test_reward_model_plugs_into_the_adversarial_trainer(maze_dataset, tmp_path, method):
-    from lerobot_drail.rl.adversarial import train
+    from lerobot_drail.training.online import train
 
     args = {
         "dataset.root": str(maze_dataset),

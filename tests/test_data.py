@@ -321,15 +321,15 @@ def test_dataset_settings_fraction_is_checked():
         DatasetSettings(fraction=0.0)
 
 
-def test_trainers_pass_fraction_and_seed(monkeypatch):
-    import lerobot_drail.rl.adversarial as adversarial
+def test_trainers_pass_fraction_and_seed(monkeypatch, tmp_path):
+    import lerobot_drail.training.run as run
     from lerobot_drail.configs import DatasetSettings, TrainConfig
     from lerobot_drail.tasks import get_task
 
     seen = {}
-    monkeypatch.setattr(adversarial, "load_expert_transitions", lambda root, **kw: seen.update(kw))
-    cfg = TrainConfig(task="ant_reach", seed=7, dataset=DatasetSettings(root="x", fraction=0.5))
-    adversarial.load_expert(cfg, get_task("ant_reach"))
+    monkeypatch.setattr(run, "load_expert_transitions", lambda root, **kw: seen.update(kw))
+    cfg = TrainConfig(task="ant_reach", seed=7, dataset=DatasetSettings(root=str(tmp_path), fraction=0.5))
+    run.load_expert(cfg, get_task("ant_reach"), trim_at_success=True)
     assert seen["fraction"] == 0.5 and seen["fraction_seed"] == 7
 
 

@@ -5,9 +5,10 @@ import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import get_policy_class
 
+from lerobot_drail.configs import PPOHyperparameters
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
-from lerobot_drail.rl.ppo import PPOHyperparameters, compute_gae, ppo_loss
+from lerobot_drail.training.ppo import compute_gae, ppo_loss
 
 
 def make_policy(obs_dim=6, action_dim=2, **kwargs) -> PPOPolicy:
@@ -107,7 +108,7 @@ def test_bad_config_is_rejected():
 
 
 def _random_rollout(policy: PPOPolicy, n_steps: int = 16, n_envs: int = 4):
-    from lerobot_drail.rl.rollout import Rollout
+    from lerobot_drail.training.rollout import Rollout
 
     rollout = Rollout.allocate(n_steps, n_envs, 6, 2)
     rollout.obs.normal_()
@@ -123,7 +124,7 @@ def _random_rollout(policy: PPOPolicy, n_steps: int = 16, n_envs: int = 4):
 
 @pytest.mark.parametrize(("target_kl", "expected_epochs"), [(None, 4), (1e-12, 1)])
 def test_target_kl_stops_the_update_early(target_kl, expected_epochs):
-    from lerobot_drail.rl.ppo import ppo_update
+    from lerobot_drail.training.ppo import ppo_update
 
     torch.manual_seed(0)
     policy = make_policy()

@@ -106,7 +106,7 @@ def test_disc_epochs_repeat_the_expert_set_as_the_original_loop(epochs, steps):
     # min(8, epochs x 2) steps, each agent sample at most once, the expert set reshuffled per pass.
     import torch
 
-    from lerobot_drail.rl.adversarial import update_discriminator
+    from lerobot_drail.training.online import update_discriminator
 
     torch.manual_seed(0)
     model = _StubRewardModel(batch_size=4, disc_epochs=epochs)
@@ -126,7 +126,7 @@ def test_one_disc_epoch_draws_as_before():
     # disc_epochs 1 keeps the earlier single-pass draws exactly (same RNG calls).
     import torch
 
-    from lerobot_drail.rl.adversarial import update_discriminator
+    from lerobot_drail.training.online import update_discriminator
 
     torch.manual_seed(5)
     model = _StubRewardModel(batch_size=4, disc_epochs=1)

@@ -19,9 +19,9 @@ from test_train import TINY_ARGS, tiny_config
 from lerobot_drail import locks
 from lerobot_drail.checkpoint import reproducible_metrics
 from lerobot_drail.locks import BusyError
-from lerobot_drail.rl.adversarial import train
 from lerobot_drail.scripts import eval as eval_cmd
 from lerobot_drail.scripts import train as train_cmd
+from lerobot_drail.training.online import train
 
 REPO = Path(__file__).resolve().parents[1]
 # Five iterations of 8 envs x 256 steps, a checkpoint after each: Maze episodes (horizon 400)

@@ -118,7 +118,7 @@ def test_configs_train_and_the_reward_map_api(tmp_path, method):
     from lerobot.rewards.factory import get_reward_model_class
 
     from lerobot_drail.data.record import record_expert_dataset
-    from lerobot_drail.rl.adversarial import train
+    from lerobot_drail.training.online import train
 
     root = tmp_path / "sine_expert"
     record_expert_dataset(get_task("sine"), root, repo_id="test/sine_expert", n_episodes=3, seed=0)

@@ -13,7 +13,7 @@ from safetensors.torch import load_file
 
 from lerobot_drail.checkpoint import reproducible_metrics
 from lerobot_drail.configs import TrainConfig
-from lerobot_drail.rl.adversarial import train
+from lerobot_drail.training.online import train
 
 # A tiny DRAIL run on Maze: 3 iterations of 8 envs x 32 steps, a checkpoint after each.
 TINY_ARGS = {
@@ -199,7 +199,8 @@ def test_cli_dataset_of_wrong_dims(tmp_path):
 def test_compiled_ppo_loss_matches_eager():
     from factories import random_ppo
 
-    from lerobot_drail.rl.ppo import PPOHyperparameters, ppo_loss
+    from lerobot_drail.configs import PPOHyperparameters
+    from lerobot_drail.training.ppo import ppo_loss
 
     torch.manual_seed(0)
     policy, hp = random_ppo(), PPOHyperparameters()

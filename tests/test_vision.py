@@ -181,7 +181,8 @@ def test_policies_forward_backward_and_select_action_on_frames():
         assert torch.isfinite(grad).all() and grad.abs().sum() > 0
         assert p.select_action({IMG: to_unit_frames(obs)}).shape == (8, 3)
 
-    from lerobot_drail.rl.ppo import PPOHyperparameters, ppo_loss
+    from lerobot_drail.configs import PPOHyperparameters
+    from lerobot_drail.training.ppo import ppo_loss
 
     ppo = policy(PPOPolicy, PPOConfig, stochastic_eval=False)
     action, log_prob, value = ppo.sample_normalized(obs)
@@ -402,13 +403,12 @@ def dot_expert(task: TaskSpec) -> ExpertTransitions:
 
 
 def test_adversarial_training_loop_on_pixels(dot_task, tmp_path, monkeypatch):
-    from lerobot_drail.configs import TrainConfig
-    from lerobot_drail.rl import adversarial
-    from lerobot_drail.rl.ppo import PPOHyperparameters
+    from lerobot_drail.configs import PPOHyperparameters, TrainConfig
+    from lerobot_drail.training import online as adversarial
 
     expert = dot_expert(dot_task)
     assert expert.obs.dtype == torch.uint8
-    monkeypatch.setattr(adversarial, "load_expert", lambda cfg, task: expert)
+    monkeypatch.setattr(adversarial, "load_expert", lambda cfg, task, **kw: expert)
     captured = {}
     collect = adversarial.RolloutCollector.collect
 
@@ -440,10 +440,10 @@ def test_adversarial_training_loop_on_pixels(dot_task, tmp_path, monkeypatch):
 def test_offline_bc_on_pixels(dot_task, tmp_path, monkeypatch):
     from lerobot_drail.configs import TrainConfig
     from lerobot_drail.evaluation import evaluate_policy, load_policy
-    from lerobot_drail.rl import offline
+    from lerobot_drail.training import offline
 
     expert = dot_expert(dot_task)
-    monkeypatch.setattr(offline, "load_expert_transitions", lambda *a, **k: expert)
+    monkeypatch.setattr(offline, "load_expert", lambda *a, **k: expert)
     cfg = TrainConfig(
         task=dot_task.name,
         policy=BCConfig(hidden_dims=[32], cnn_feature_dim=32, optimizer_lr=1e-3),

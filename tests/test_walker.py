@@ -14,10 +14,10 @@ from lerobot_drail.configs import TrainConfig
 from lerobot_drail.data.record import Episode, keeps_episode
 from lerobot_drail.experts import MissingExpertError, PolicyExpert, export_expert
 from lerobot_drail.nn import RunningMeanStd
-from lerobot_drail.rl.adversarial import train
-from lerobot_drail.rl.ppo import scale_by_return_std
 from lerobot_drail.tasks import get_task
 from lerobot_drail.tasks.walker import WalkerEnv
+from lerobot_drail.training.online import train
+from lerobot_drail.training.ppo import scale_by_return_std
 
 
 def walker_config(output_dir, **overrides) -> TrainConfig:

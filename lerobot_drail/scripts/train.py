@@ -21,9 +21,9 @@ from lerobot_drail.scripts._cli import cli_entry
 @parser.wrap()
 def _train(cfg: TrainConfig) -> None:
     if cfg.reward_model is None and cfg.policy.type != "ppo":
-        from lerobot_drail.rl.offline import train_offline as train
+        from lerobot_drail.training.offline import train_offline as train
     else:
-        from lerobot_drail.rl.adversarial import train
+        from lerobot_drail.training.online import train
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     result = train(cfg)

@@ -1,0 +1,333 @@
+"""The online loop: rollout -> discriminator update -> batched relabel -> PPO.
+
+With a reward model this is adversarial imitation; with `reward_model: null` (and
+`policy.type: ppo`) it is plain PPO on the task's own reward, which trains the RL experts.
+
+One adversarial iteration (method-facts sections 1, 3, 5):
+1. collect n_envs x n_steps transitions with the current policy (observations normalised with
+   the running statistics, which the rollout updates);
+2. update the discriminator for one pass over the rollout's agent data in minibatches of
+   `batch_size` agent and `batch_size` expert samples (expert states normalised with the same
+   running statistics);
+3. recompute every reward of the rollout with the updated discriminator in one batched pass
+   (plus the optional offset and return-std normalisation);
+4. PPO update on those rewards, with the learning rate decayed linearly to zero.
+The environment reward is then never used for learning, only reported. Without a reward
+model, steps 2-3 become `env_rewards` (the env reward, scaled by the return std).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.rewards.factory import make_reward_model
+from lerobot.utils.constants import ACTION
+
+from lerobot_drail import checkpoint as ckpt
+from lerobot_drail.configs import PPOHyperparameters, TrainConfig
+from lerobot_drail.nn import RunningMeanStd
+from lerobot_drail.optim import build_optimizer
+from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
+from lerobot_drail.rewards.base import AdversarialRewardConfig, AdversarialRewardModel
+from lerobot_drail.tasks import TaskSpec
+from lerobot_drail.training.ppo import ppo_loss, ppo_update, scale_by_return_std
+from lerobot_drail.training.rollout import Rollout, RolloutCollector
+from lerobot_drail.training.run import TrainingLoop, TrainResult, load_expert, run_training
+from lerobot_drail.vision import observation_features, task_obs_shape
+
+logger = logging.getLogger(__name__)
+
+# Transitions per reward-model forward when relabelling pixel rollouts.
+RELABEL_CHUNK = 512
+
+
+def update_discriminator(
+    reward_model: AdversarialRewardModel,
+    optimizer: torch.optim.Optimizer,
+    expert_obs_n: torch.Tensor,
+    expert_actions: torch.Tensor,
+    rollout: Rollout,
+) -> dict[str, float]:
+    """At most one pass over the rollout's agent data, paired with `disc_epochs` shuffled passes
+    over the expert set (full minibatches only): min(rollout / batch, disc_epochs x
+    floor(N_expert / batch)) steps, as the original code's discriminator loop."""
+    batch = reward_model.config.batch_size
+    epochs = getattr(reward_model.config, "disc_epochs", 1)
+    agent_obs, agent_actions = rollout.flat("obs"), rollout.flat("env_actions")
+    expert_batches = expert_obs_n.shape[0] // batch
+    n_updates = min(agent_obs.shape[0] // batch, epochs * expert_batches)
+    agent_order = torch.randperm(agent_obs.shape[0])[: n_updates * batch].view(n_updates, batch)
+    passes = max(1, -(-n_updates // max(expert_batches, 1)))  # 1 pass: the same draws as before
+    expert_order = torch.cat(
+        [torch.randperm(expert_obs_n.shape[0])[: expert_batches * batch] for _ in range(passes)]
+    )[: n_updates * batch].view(n_updates, batch)
+    totals: dict[str, float] = {}
+    for agent_idx, expert_idx in zip(agent_order, expert_order, strict=True):
+        loss, stats = reward_model.discriminator_loss_normalized(
+            expert_obs_n[expert_idx],
+            expert_actions[expert_idx],
+            agent_obs[agent_idx],
+            agent_actions[agent_idx],
+        )
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        for key, value in stats.items():
+            totals[key] = totals.get(key, 0.0) + value
+    return {key: value / max(n_updates, 1) for key, value in totals.items()}
+
+
+@torch.no_grad()
+def relabel_rewards(
+    reward_model: AdversarialRewardModel, rollout: Rollout, running_return: torch.Tensor
+) -> None:
+    """Fill `rollout.rewards` from the reward model in one batched pass.
+
+    With `normalize_reward`, each reward is divided by the running std of the per-env
+    discounted reward return (no centring, no clipping); `running_return` carries that
+    return across iterations and is updated in place.
+    """
+    obs, env_actions = rollout.flat("obs"), rollout.flat("env_actions")
+    if obs.dim() > 2:  # images: chunks bound the U-Net / CNN activation memory
+        rewards = torch.cat(
+            [
+                reward_model.reward_normalized(o, a)
+                for o, a in zip(obs.split(RELABEL_CHUNK), env_actions.split(RELABEL_CHUNK), strict=True)
+            ]
+        )
+    else:
+        rewards = reward_model.reward_normalized(obs, env_actions)
+    rewards = rewards.view(rollout.n_steps, rollout.n_envs)
+    cfg = reward_model.config
+    if cfg.normalize_reward:
+        rewards = scale_by_return_std(
+            rewards, rollout.done, running_return, reward_model.return_normalizer, cfg.reward_gamma
+        )
+    rollout.rewards.copy_(rewards)
+
+
+@torch.no_grad()
+def env_rewards(
+    rollout: Rollout,
+    hp: PPOHyperparameters,
+    running_return: torch.Tensor,
+    return_normalizer: RunningMeanStd,
+) -> None:
+    """RL on the task's own reward: `rollout.rewards` = the env rewards, optionally scaled by
+    the running std of the discounted return and clipped (`ppo.normalize_env_reward`)."""
+    rewards = rollout.env_rewards
+    if hp.normalize_env_reward:
+        rewards = scale_by_return_std(rewards, rollout.done, running_return, return_normalizer, hp.gamma)
+        if hp.env_reward_clip is not None:
+            rewards = rewards.clamp(-hp.env_reward_clip, hp.env_reward_clip)
+    rollout.rewards.copy_(rewards)
+
+
+def configure_models(cfg: TrainConfig, task: TaskSpec) -> tuple[PPOPolicy, AdversarialRewardModel | None]:
+    """Build the policy and reward model (None for RL on the env reward) for the task's dims;
+    they share one obs normaliser (the identity for pixel tasks, whose frames stay uint8 until
+    they reach a network)."""
+    if cfg.policy.type != "ppo":
+        raise ValueError(f"the online trainer learns a 'ppo' policy, got policy.type={cfg.policy.type!r}")
+    obs_shape = task_obs_shape(task)
+    cfg.policy.input_features = observation_features(obs_shape)
+    cfg.policy.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,))}
+    if cfg.reward_model is None:
+        return PPOPolicy(cfg.policy), None
+    if not isinstance(cfg.reward_model, AdversarialRewardConfig):
+        raise ValueError(f"reward_model.type={cfg.reward_model.type!r} is not an adversarial reward model")
+    cfg.reward_model.set_dims(obs_shape, task.action_dim)
+    cfg.reward_model.obs_clip = cfg.policy.obs_clip
+    policy = PPOPolicy(cfg.policy)
+    reward_model = make_reward_model(cfg.reward_model)
+    reward_model.share_obs_normalizer(policy.obs_normalizer)
+    return policy, reward_model
+
+
+class OnlineLoop(TrainingLoop):
+    """The online trainer: one `iteration()` is a rollout, the reward (discriminator update and
+    relabelling, or the env reward) and a PPO update; the harness (`run.run_training`) does the
+    rest."""
+
+    unit = "iteration"
+    step_key = "env_steps"
+    state_keys = ("collector",)
+
+    def __init__(self, cfg: TrainConfig, task: TaskSpec):
+        self.cfg, self.task, hp = cfg, task, cfg.ppo
+        self.hp = hp
+        self.expert = (
+            load_expert(cfg, task, trim_at_success=task.trims_demos_at_success)
+            if cfg.reward_model is not None
+            else None
+        )
+        self.policy, self.reward_model = configure_models(cfg, task)
+        self.envs = task.make_batched_env(hp.n_envs, **cfg.env_options)
+        self.collector = RolloutCollector(self.envs, self.policy, hp.n_steps, seed=cfg.seed)
+        self.policy_optimizer = build_optimizer(
+            self.policy.get_optim_params(), cfg.policy.get_optimizer_preset()
+        )
+        self.optimizers = {"policy": self.policy_optimizer}
+        if self.reward_model is not None:
+            self.optimizers["reward_model"] = self.reward_model.make_optimizer()
+        # The env reward's return statistics (RL on the env reward); a reward model keeps its own.
+        self.env_return_normalizer = RunningMeanStd((), clip=None)
+        self.loss_fn = torch.compile(ppo_loss, dynamic=False) if cfg.compile else ppo_loss
+        self.steps_per_iteration = hp.n_envs * hp.n_steps
+        self.n_units = iterations_for(cfg.total_env_steps, hp)
+        self.running_return = torch.zeros(hp.n_envs)
+        self.recent: list[dict[str, float]] = []  # the recent episodes behind the train_* metrics
+        self.save_every = max(1, cfg.save_every_env_steps // self.steps_per_iteration)
+        self.eval_every = (
+            cfg.eval.every_env_steps // self.steps_per_iteration if cfg.eval.every_env_steps > 0 else 0
+        )
+
+    def steps(self, done: int) -> int:
+        return done * self.steps_per_iteration
+
+    env_steps = steps
+
+    def counters(self, done: int) -> dict[str, int]:
+        return {"env_steps": self.steps(done), "iteration": done}
+
+    def summary_counters(self, done: int) -> dict[str, int]:
+        return {"env_steps": self.steps(done), "iterations": done}
+
+    def iteration(self) -> dict[str, Any]:
+        """Rollout -> reward -> PPO update; returns the iteration's metrics record."""
+        hp, policy, reward_model, optimizer = self.hp, self.policy, self.reward_model, self.policy_optimizer
+        t0 = time.perf_counter()
+        if hp.linear_lr_decay:
+            optimizer.param_groups[0]["lr"] = self.cfg.policy.optimizer_lr * (1.0 - self.done / self.n_units)
+        rollout = self.collector.collect()
+        t1 = time.perf_counter()
+        if reward_model is None:
+            disc_stats: dict[str, float] = {}
+            t2 = time.perf_counter()
+            env_rewards(rollout, hp, self.running_return, self.env_return_normalizer)
+        else:
+            expert_obs_n = policy.obs_normalizer.normalize(self.expert.obs)
+            disc_stats = update_discriminator(
+                reward_model, self.optimizers["reward_model"], expert_obs_n, self.expert.actions, rollout
+            )
+            t2 = time.perf_counter()
+            relabel_rewards(reward_model, rollout, self.running_return)
+        t3 = time.perf_counter()
+        ppo_stats = ppo_update(policy, optimizer, rollout, hp, self.loss_fn)
+        t4 = time.perf_counter()
+        self.done += 1
+        recent = self.recent = (self.recent + self.collector.episodes.pop())[-100:]
+        return {
+            **self.counters(self.done),
+            "env_steps_per_s": round(self.steps_per_iteration / (t4 - t0), 1),
+            "time_rollout_s": round(t1 - t0, 4),
+            "time_discriminator_s": round(t2 - t1, 4),
+            "time_relabel_s": round(t3 - t2, 4),
+            "time_ppo_s": round(t4 - t3, 4),
+            "lr": optimizer.param_groups[0]["lr"],
+            "reward_mean": rollout.rewards.mean().item(),
+            "train_success_rate": _mean([e["success"] for e in recent]),
+            "train_episode_length": _mean([e["length"] for e in recent]),
+            "train_env_return": _mean([e["return"] for e in recent]),
+            **disc_stats,
+            **ppo_stats,
+        }
+
+    run_unit = iteration
+
+    def postfix(self, record: dict[str, Any]) -> dict[str, str]:
+        return {
+            "fps": f"{record['env_steps_per_s']:.0f}",
+            "train": _train_headline(record, len(self.recent), self.task.success_metric),
+        }
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        return {
+            "running_return": self.running_return,
+            **{f"env_return.{k}": v for k, v in self.env_return_normalizer.state_dict().items()},
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"collector": self.collector.state_dict(), "recent_episodes": self.recent}
+
+    def load_state_dict(self, tensors: dict[str, torch.Tensor], state: dict[str, Any]) -> None:
+        self.running_return.copy_(tensors["running_return"])
+        if self.reward_model is None:
+            self.env_return_normalizer.load_state_dict(_env_return_state(tensors))
+        self.collector.load_state_dict(state["collector"])
+        if "recent_episodes" in state:
+            self.recent = state["recent_episodes"]
+        else:  # written before the window was saved: the train_* metrics restart their window
+            logger.warning(
+                "the checkpoint holds no window of recent episodes; train_* metrics start a new one"
+            )
+
+    def init_from(self, path: Path) -> None:
+        """Start from another run's policy and, for RL on the env reward, its env-return statistics."""
+        pretrained, training_state = ckpt.resolve_init_checkpoint(path)
+        source = PPOPolicy.from_pretrained(pretrained).state_dict()
+        ours = self.policy.state_dict()
+        mismatched = [
+            f"{k} {tuple(source[k].shape) if k in source else 'missing'} vs {tuple(v.shape)}"
+            for k, v in ours.items()
+            if k not in source or source[k].shape != v.shape
+        ]
+        if mismatched or set(source) - set(ours):
+            raise ValueError(
+                f"init_from={pretrained}: its policy does not match this run's policy config "
+                f"(hidden_dims, observation or action shape): {'; '.join(mismatched[:3]) or 'extra parameters'}"
+            )
+        self.policy.load_state_dict(source)
+        if self.reward_model is None and training_state is not None:
+            env_return = _env_return_state(ckpt.load_loop_tensors(training_state))
+            if env_return:
+                self.env_return_normalizer.load_state_dict(env_return)
+        logger.info("initialised the policy from %s", pretrained)
+
+    def close(self) -> None:
+        self.envs.close()
+
+
+def iterations_for(total_env_steps: int, hp: PPOHyperparameters) -> int:
+    """PPO iterations of n_envs x n_steps env steps in a `total_env_steps` budget (at least one);
+    a budget that is not a multiple of the iteration size is rounded, with a warning."""
+    per_iteration = hp.n_envs * hp.n_steps
+    n = max(1, total_env_steps // per_iteration)
+    if n * per_iteration != total_env_steps:
+        logger.warning(
+            "total_env_steps=%d is not a multiple of one PPO iteration (ppo.n_envs x ppo.n_steps = %d x %d "
+            "= %d env steps): training %d env steps (%d iteration%s)",
+            total_env_steps,
+            hp.n_envs,
+            hp.n_steps,
+            per_iteration,
+            n * per_iteration,
+            n,
+            "" if n == 1 else "s",
+        )
+    return n
+
+
+def train(cfg: TrainConfig) -> TrainResult:
+    """Train a PPO policy against an adversarial reward model, or on the env reward when
+    `cfg.reward_model` is None; returns the final checkpoint."""
+    return run_training(cfg, OnlineLoop)
+
+
+def _env_return_state(loop_tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    return {k.removeprefix("env_return."): v for k, v in loop_tensors.items() if k.startswith("env_return.")}
+
+
+def _train_headline(record: dict[str, Any], n_episodes: int, success_metric: bool) -> str:
+    if n_episodes < 20:
+        return "-"
+    return f"{record['train_success_rate']:.2f}" if success_metric else f"{record['train_env_return']:.1f}"
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(sum(values) / len(values)) if values else None

@@ -1,0 +1,315 @@
+"""The training harness shared by the online and the offline loop.
+
+`run_training` does everything around the learning itself, once for both trainers: it locks
+the run folder, seeds, builds the loop, resumes it (weights, optimizers, RNG and the loop's own
+state) or initialises it from another run, keeps `metrics.jsonl`, the progress bar and
+TensorBoard, saves checkpoints, evaluates periodically and at the end, and reports the result.
+A loop (`TrainingLoop`) advances training by one unit at a time: an online PPO iteration
+(`OnlineLoop.iteration`) or an offline epoch (`OfflineLoop.epoch`).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.random_utils import set_seed
+from tqdm import tqdm
+
+from lerobot_drail import checkpoint as ckpt
+from lerobot_drail.configs import TrainConfig
+from lerobot_drail.data.load import DatasetError, ExpertTransitions, load_expert_transitions
+from lerobot_drail.evaluation import evaluate_policy, headline, overall_summary
+from lerobot_drail.tasks import TaskSpec, get_task
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    checkpoint: Path
+    env_steps: int
+    final_eval: dict[str, Any] | None
+
+
+class TrainingLoop:
+    """What the harness needs from a trainer: its models, optimizers and counters, one unit of
+    training (`run_unit`) and its own resumable state.
+
+    `done` counts the completed units (`unit`: "iteration" or "epoch"); `steps(done)` converts
+    it to the counter `step_key` of metrics records and checkpoint names."""
+
+    unit: str
+    step_key: str
+    state_keys: tuple[str, ...] = ()
+    policy: PreTrainedPolicy
+    reward_model: torch.nn.Module | None = None
+    optimizers: dict[str, torch.optim.Optimizer]
+    expert: ExpertTransitions | None = None
+    dataset_stats: dict[str, Any] | None = None
+    preprocessor: Any = None
+    postprocessor: Any = None
+    n_units: int
+    save_every: int  # units between checkpoints; 0: only the final one
+    eval_every: int  # units between evaluations; 0: only the final one
+    done: int = 0
+
+    def run_unit(self) -> dict[str, Any]:
+        """Train one unit; returns its metrics record (which starts with `counters()`)."""
+        raise NotImplementedError
+
+    def steps(self, done: int) -> int:
+        raise NotImplementedError
+
+    def counters(self, done: int) -> dict[str, int]:
+        """The leading fields of a metrics record after `done` units."""
+        raise NotImplementedError
+
+    def summary_counters(self, done: int) -> dict[str, int]:
+        """The counters of `training_summary.json` after `done` units."""
+        raise NotImplementedError
+
+    def env_steps(self, done: int) -> int:
+        """Environment steps taken in `done` units."""
+        return 0
+
+    def postfix(self, record: dict[str, Any]) -> dict[str, str]:
+        """Progress-bar fields for a unit's record."""
+        return {}
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        """The loop's tensors saved in `training_state/loop_tensors.safetensors`."""
+        return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        """The loop's JSON state saved in `training_state/loop_state.json`."""
+        return {}
+
+    def load_state_dict(self, tensors: dict[str, torch.Tensor], state: dict[str, Any]) -> None:
+        """Restore what `tensors` and `state_dict` saved."""
+
+    def init_from(self, path: Path) -> None:
+        """Start from another run's policy (`TrainConfig.init_from`)."""
+        raise ValueError(f"init_from is for PPO runs; {type(self).__name__} does not support it")
+
+    def close(self) -> None:
+        """Release the loop's environments."""
+
+
+def load_expert(cfg: TrainConfig, task: TaskSpec, trim_at_success: bool) -> ExpertTransitions:
+    """The run's expert transitions (`cfg.dataset`); a missing folder names the settings and the
+    command that records it."""
+    root = Path(cfg.dataset.root)
+    if not root.is_dir():
+        raise DatasetError(
+            f"no dataset at {root}; point --dataset.root at the expert dataset, or record one there "
+            f"with lerobot-drail-convert --task={task.name} --root={root} --repo_id={cfg.dataset.repo_id}"
+        )
+    return load_expert_transitions(
+        root,
+        task=task,
+        repo_id=cfg.dataset.repo_id,
+        trim_at_success=trim_at_success,
+        max_transitions=cfg.dataset.max_transitions,
+        fraction=cfg.dataset.fraction,
+        fraction_seed=cfg.seed,
+    )
+
+
+def run_evaluation(
+    policy: PreTrainedPolicy,
+    task: TaskSpec,
+    cfg: TrainConfig,
+    preprocessor: Any = None,
+    postprocessor: Any = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Evaluate with the run's `eval` settings (evaluate_policy seeds its own RNG scope, so
+    evaluating does not perturb training)."""
+    return evaluate_policy(
+        policy,
+        task,
+        n_episodes=cfg.eval.n_episodes,
+        seed=cfg.eval.seed,
+        n_envs=cfg.eval.n_envs,
+        options=cfg.env_options,
+        preprocessor=preprocessor,
+        postprocessor=postprocessor,
+        progress=progress,
+    )
+
+
+def run_training(cfg: TrainConfig, make_loop: Callable[[TrainConfig, TaskSpec], TrainingLoop]) -> TrainResult:
+    """Train the loop that `make_loop(cfg, task)` builds; returns the final checkpoint. The run
+    folder is locked for the whole run (see `checkpoint.run_locked`)."""
+    cfg.resolve_paths()
+    return ckpt.run_locked(Path(cfg.output_dir), lambda: _run(cfg, make_loop))
+
+
+def _run(cfg: TrainConfig, make_loop: Callable[[TrainConfig, TaskSpec], TrainingLoop]) -> TrainResult:
+    task = get_task(cfg.task)
+    task.check_options(cfg.env_options)
+    run_dir = Path(cfg.output_dir)
+    resume_from = ckpt.run_to_resume(run_dir, cfg.resume)
+    if resume_from is not None:
+        with_reward_model = cfg.reward_model is not None
+        ckpt.check_resume_checkpoint(
+            resume_from,
+            ["policy", "reward_model"] if with_reward_model else ["policy"],
+            reward_model=with_reward_model,
+        )
+    torch.set_num_threads(cfg.torch_threads)
+    set_seed(cfg.seed)  # torch, numpy and random: the saved RNG state is the same in identical runs
+    loop = make_loop(cfg, task)
+    try:
+        return _train_loop(cfg, task, loop, run_dir, resume_from)
+    finally:
+        loop.close()
+
+
+def _resume(loop: TrainingLoop, cfg: TrainConfig, run_dir: Path, checkpoint: Path) -> tuple[float, Any]:
+    """Restore `loop` from `checkpoint`; returns the run's wall time so far and its last eval."""
+    ckpt.check_same_config(checkpoint, cfg)
+    ckpt.load_weights_into(loop.policy, checkpoint / ckpt.PRETRAINED_MODEL)
+    if loop.reward_model is not None:
+        ckpt.load_weights_into(loop.reward_model, checkpoint / ckpt.REWARD_MODEL)
+    tensors, state = ckpt.load_training_state(
+        checkpoint, loop.optimizers, keys=(loop.unit, "wall_time_s", *loop.state_keys)
+    )
+    loop.load_state_dict(tensors, state)
+    loop.done = state[loop.unit]
+    logger.info("resuming %s from %s (%s %d)", run_dir, checkpoint.name, loop.unit, loop.done)
+    return state["wall_time_s"], state.get("last_eval")
+
+
+class _RunOutputs:
+    """What a run writes: `metrics.jsonl`, TensorBoard, evaluations and checkpoints."""
+
+    def __init__(
+        self, cfg: TrainConfig, task: TaskSpec, loop: TrainingLoop, run_dir: Path, wall_offset: float
+    ):
+        self.cfg, self.task, self.loop, self.run_dir = cfg, task, loop, run_dir
+        self.metrics = ckpt.MetricsLog(
+            run_dir / "metrics.jsonl", loop.steps(loop.done) if cfg.resume else None, key=loop.step_key
+        )
+        self.writer = _tensorboard_writer(run_dir) if cfg.tensorboard else None
+        expert = loop.expert
+        self.summary_base = ckpt.summary_base(
+            cfg, task.name, expert.n_episodes if expert else None, len(expert) if expert else None
+        )
+        self.start = time.perf_counter() - wall_offset
+        self.last_eval: dict[str, Any] | None = None
+
+    def wall_time(self) -> float:
+        """Seconds of training so far, across resumptions."""
+        return time.perf_counter() - self.start
+
+    def evaluate(self, progress: bool = False) -> dict[str, Any]:
+        """Evaluate the policy now; `last_eval` keeps its summary."""
+        loop = self.loop
+        eval_info = run_evaluation(
+            loop.policy, self.task, self.cfg, loop.preprocessor, loop.postprocessor, progress=progress
+        )
+        self.last_eval = {loop.step_key: loop.steps(loop.done), **overall_summary(eval_info)}
+        return eval_info
+
+    def eval_fields(self) -> dict[str, Any]:
+        """The last evaluation as `eval_*` fields of a metrics record."""
+        return {f"eval_{k}": v for k, v in (self.last_eval or {}).items() if k != self.loop.step_key}
+
+    def log(self, record: dict[str, Any]) -> None:
+        self.metrics.write(record)
+        if self.writer is not None:
+            for key, value in record.items():
+                if isinstance(value, int | float):
+                    self.writer.add_scalar(key, value, record[self.loop.step_key])
+
+    def save(self, eval_info: dict[str, Any] | None = None) -> Path:
+        """Checkpoint the loop as it is now (with the final `eval_info.json`, when given)."""
+        loop, wall = self.loop, self.wall_time()
+        summary = {
+            **self.summary_base,
+            **loop.summary_counters(loop.done),
+            "wall_time_s": round(wall, 1),
+            "last_eval": self.last_eval,
+        }
+        state = {loop.unit: loop.done, "wall_time_s": wall, "last_eval": self.last_eval, **loop.state_dict()}
+        return ckpt.save_checkpoint(
+            self.run_dir,
+            loop.steps(loop.done),
+            loop.policy,
+            loop.reward_model,
+            self.cfg,
+            summary,
+            loop.optimizers,
+            loop.tensors(),
+            state,
+            dataset_stats=loop.dataset_stats,
+            extra_json=None if eval_info is None else {"eval_info.json": eval_info},
+        )
+
+    def close(self) -> None:
+        self.metrics.close()
+        if self.writer is not None:
+            self.writer.close()
+
+
+def _train_loop(
+    cfg: TrainConfig, task: TaskSpec, loop: TrainingLoop, run_dir: Path, resume_from: Path | None
+) -> TrainResult:
+    wall_offset, last_eval = 0.0, None
+    if resume_from is not None:
+        wall_offset, last_eval = _resume(loop, cfg, run_dir, resume_from)
+    elif cfg.init_from is not None:
+        loop.init_from(Path(cfg.init_from))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    out = _RunOutputs(cfg, task, loop, run_dir, wall_offset)
+    out.last_eval = last_eval
+    bar = tqdm(
+        total=loop.steps(loop.n_units),
+        initial=loop.steps(loop.done),
+        unit="step",
+        unit_scale=True,
+        disable=not cfg.progress,
+        dynamic_ncols=True,
+        desc=f"{task.name}/{cfg.method}",
+    )
+    checkpoint_path = resume_from
+    try:
+        while loop.done < loop.n_units:
+            record = loop.run_unit()
+            record = {**loop.counters(loop.done), "wall_time_s": round(out.wall_time(), 2), **record}
+            before_end = loop.done < loop.n_units
+            if loop.eval_every and loop.done % loop.eval_every == 0 and before_end:
+                out.evaluate()
+                record.update(out.eval_fields())
+            out.log(record)
+            bar.set_postfix(
+                **loop.postfix(record), eval=headline(out.last_eval, task.success_metric), refresh=False
+            )
+            bar.update(loop.steps(1))
+            if loop.save_every and loop.done % loop.save_every == 0 and before_end:
+                checkpoint_path = out.save()
+        bar.close()
+        final_eval = out.evaluate(progress=cfg.progress)
+        out.metrics.write({**loop.counters(loop.done), "final": True, **out.eval_fields()})
+        checkpoint_path = out.save(final_eval)
+    finally:
+        bar.close()
+        out.close()
+    return TrainResult(run_dir, checkpoint_path, loop.env_steps(loop.done), final_eval)
+
+
+def _tensorboard_writer(run_dir: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError as e:  # tensorboard is optional
+        raise ImportError("--tensorboard=true needs the tensorboard package (pip install tensorboard)") from e
+    return SummaryWriter(str(run_dir / "tensorboard"))
