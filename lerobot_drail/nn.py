@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import torch
@@ -43,14 +42,6 @@ def flush_denormals_in_step(optimizer: torch.optim.Optimizer) -> torch.optim.Opt
     optimizer.register_step_pre_hook(flush)
     optimizer.register_step_post_hook(restore)
     return optimizer
-
-
-def orthogonal_init_(module: nn.Module, gain: float = math.sqrt(2.0)) -> None:
-    """Orthogonal weights and zero biases for every Linear layer inside `module`."""
-    for layer in module.modules():
-        if isinstance(layer, nn.Linear):
-            nn.init.orthogonal_(layer.weight, gain=gain)
-            nn.init.zeros_(layer.bias)
 
 
 class RunningMeanStd(nn.Module):

@@ -243,3 +243,33 @@ def test_env_options_reach_training_summary_and_evaluation(maze_dataset, tmp_pat
     )
     settings = json.loads((out_dir / "eval_info.json").read_text())["eval_settings"]
     assert settings["options"] == {"coverage": 1.0}
+
+
+def test_missing_dataset_names_the_setting_and_the_command(tmp_path):
+    from lerobot_drail.configs import DatasetSettings
+    from lerobot_drail.data.load import DatasetError
+    from lerobot_drail.tasks import get_task
+    from lerobot_drail.training.run import load_expert
+
+    root = tmp_path / "nope"
+    cfg = TrainConfig(task="maze", dataset=DatasetSettings(root=str(root), repo_id="me/maze_expert"))
+    with pytest.raises(DatasetError) as error:
+        load_expert(cfg, get_task("maze"), trim_at_success=False)
+    assert "--dataset.root" in str(error.value)
+    assert f"lerobot-drail-convert --task=maze --root={root} --repo_id=me/maze_expert" in str(error.value)
+
+
+def test_budget_short_of_whole_iterations_says_what_it_trains(caplog):
+    import logging
+
+    from lerobot_drail.configs import PPOHyperparameters
+    from lerobot_drail.training.online import iterations_for
+
+    hp = PPOHyperparameters(n_envs=32, n_steps=128)
+    with caplog.at_level(logging.WARNING):
+        assert iterations_for(1000, hp) == 1
+    assert "32 x 128 = 4096 env steps" in caplog.text and "training 4096 env steps (1 iteration)" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        assert iterations_for(3 * 4096, hp) == 3
+    assert not caplog.text

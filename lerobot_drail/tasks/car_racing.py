@@ -167,12 +167,6 @@ class CarRacingEnv(TaskEnv):
         self._frames[1] = frames[-1]
 
 
-def car_pose(env: TaskEnv) -> tuple[np.ndarray, float, np.ndarray]:
-    """Position, heading angle and velocity of the car's hull (its forward axis is local +y)."""
-    hull = env.unwrapped.car.hull
-    return np.array(hull.position, dtype=np.float64), float(hull.angle), np.array(hull.linearVelocity)
-
-
 class CarRacingExpert:
     """Pure pursuit on the track's centre line with a curvature-based speed profile.
 
