@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from lerobot.configs import parser
+from lerobot.utils.constants import ACTION
 
 from lerobot_drail.scripts._cli import cli_entry
 
@@ -168,15 +169,15 @@ def check_compatible(model: Any, dataset: Any, column: str) -> None:
 
     features, config = dataset.meta.features, model.config
     key = config.obs_key
-    if key not in features or "action" not in features:
+    if key not in features or ACTION not in features:
         raise ValueError(
-            f"the {config.type} reward model reads {key!r} and 'action'; the dataset has {sorted(features)}"
+            f"the {config.type} reward model reads {key!r} and {ACTION!r}; the dataset has {sorted(features)}"
         )
     obs_shape = tuple(_dataset_obs_shape(features))
-    if obs_shape != tuple(config.obs_shape) or tuple(features["action"]["shape"]) != (config.action_dim,):
+    if obs_shape != tuple(config.obs_shape) or tuple(features[ACTION]["shape"]) != (config.action_dim,):
         raise ValueError(
             f"the {config.type} reward model takes {key} {tuple(config.obs_shape)} and action "
-            f"({config.action_dim},); the dataset has {obs_shape} and {tuple(features['action']['shape'])}"
+            f"({config.action_dim},); the dataset has {obs_shape} and {tuple(features[ACTION]['shape'])}"
         )
     if column in features:
         raise ValueError(f"the dataset already has a column {column!r}; choose another with --column")
