@@ -159,8 +159,8 @@ class OnlineLoop(TrainingLoop):
     state_keys = ("collector",)
 
     def __init__(self, cfg: TrainConfig, task: TaskSpec):
-        self.cfg, self.task, hp = cfg, task, cfg.ppo
-        self.hp = hp
+        self.cfg, self.task, self.hp = cfg, task, cfg.ppo
+        hp = cfg.ppo
         self.expert = (
             load_expert(cfg, task, trim_at_success=task.trims_demos_at_success)
             if cfg.reward_model is not None
