@@ -124,7 +124,7 @@ def evaluate_policy(
     _check_markov(policy)
     n_videos = min(n_videos, n_episodes)
     n_envs = min(n_envs, n_episodes)
-    opts = {**task.train_options, **(options or {})}
+    opts = task.env_options(options)
     if n_videos:
         os.environ.setdefault("MUJOCO_GL", "egl")  # read when the first offscreen renderer is made
     render_mode = "rgb_array" if n_videos else None

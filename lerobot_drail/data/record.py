@@ -76,7 +76,7 @@ def record_expert_dataset(
     check_destination(root, overwrite)
     template = cards.card_template(task)
 
-    env_options = {**task.record_options, **(options or {})}
+    env_options = task.env_options(options, record=True)
     env = task.make_env(**env_options)
     try:
         expert = task.make_expert(seed=seed, **(expert_kwargs or {}))

@@ -13,6 +13,7 @@ from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_drail.features import image_shape_of, observation_features, observation_key
+from lerobot_drail.optim import RMSpropConfig
 
 
 @dataclass
@@ -57,6 +58,8 @@ class AdversarialRewardConfig(RewardModelConfig):
             raise ValueError(f"reward_model.reward_type must be 'airl' or 'gail', got {self.reward_type!r}")
 
     def get_optimizer_preset(self) -> OptimizerConfig:
+        if self.optimizer == "rmsprop":
+            return RMSpropConfig(lr=self.learning_rate, grad_clip_norm=1e9)
         return AdamConfig(lr=self.learning_rate, grad_clip_norm=1e9)
 
     def set_dims(self, obs_dim: int | Sequence[int], action_dim: int) -> None:

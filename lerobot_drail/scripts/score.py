@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from lerobot.configs import parser
+from lerobot.utils.constants import ACTION
 
 from lerobot_drail.scripts._cli import cli_entry
 
@@ -147,11 +148,11 @@ def load_reward_model(reward_dir: Path, device: str) -> Any:
 def load_source(cfg: DatasetRef) -> Any:
     """The source LeRobotDataset (local folder, or downloaded into $HF_LEROBOT_HOME)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from lerobot.utils.constants import HF_LEROBOT_HOME
 
+    from lerobot_drail.configs import default_dataset_root
     from lerobot_drail.data.load import default_repo_id
 
-    root = Path(cfg.root).expanduser() if cfg.root else HF_LEROBOT_HOME / str(cfg.repo_id)
+    root = Path(cfg.root).expanduser() if cfg.root else default_dataset_root(str(cfg.repo_id))
     repo_id = cfg.repo_id or default_repo_id(root)
     if cfg.root and not (root / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"{root} is not a LeRobot dataset (no meta/info.json)")
@@ -169,15 +170,15 @@ def check_compatible(model: Any, dataset: Any, column: str) -> None:
 
     features, config = dataset.meta.features, model.config
     key = config.obs_key
-    if key not in features or "action" not in features:
+    if key not in features or ACTION not in features:
         raise ValueError(
-            f"the {config.type} reward model reads {key!r} and 'action'; the dataset has {sorted(features)}"
+            f"the {config.type} reward model reads {key!r} and {ACTION!r}; the dataset has {sorted(features)}"
         )
     obs_shape = tuple(_dataset_obs_shape(features))
-    if obs_shape != tuple(config.obs_shape) or tuple(features["action"]["shape"]) != (config.action_dim,):
+    if obs_shape != tuple(config.obs_shape) or tuple(features[ACTION]["shape"]) != (config.action_dim,):
         raise ValueError(
             f"the {config.type} reward model takes {key} {tuple(config.obs_shape)} and action "
-            f"({config.action_dim},); the dataset has {obs_shape} and {tuple(features['action']['shape'])}"
+            f"({config.action_dim},); the dataset has {obs_shape} and {tuple(features[ACTION]['shape'])}"
         )
     if column in features:
         raise ValueError(f"the dataset already has a column {column!r}; choose another with --column")
