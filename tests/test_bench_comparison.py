@@ -5,8 +5,8 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-from bench_comparison import collect  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts" / "bench"))
+from comparison import collect  # noqa: E402
 
 
 def _args(tmp_path: Path, fresh: bool = False) -> argparse.Namespace:

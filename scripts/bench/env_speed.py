@@ -6,9 +6,9 @@ with the task's reset rule, and the bare MuJoCo floor (`mj_step` of the env's su
 observation, no resets). Rounds alternate the rows so load changes hit them alike; the median
 round is reported, with each row's ratio to the reference. Pause other work first.
 
-    python scripts/bench_env_speed.py --task ant_reach --steps 3000 --rounds 3
-    python scripts/bench_env_speed.py --task hand_rotate --steps 2000 --rounds 3
-    python scripts/bench_env_speed.py --task walker --steps 10000 --rounds 3
+    python scripts/bench/env_speed.py --task ant_reach --steps 3000 --rounds 3
+    python scripts/bench/env_speed.py --task hand_rotate --steps 2000 --rounds 3
+    python scripts/bench/env_speed.py --task walker --steps 10000 --rounds 3
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 One `select_action` call on a batch of Maze states (the 10 envs of an evaluation step), one
 torch thread, medians over repeats:
 
-    python scripts/bench_diffusion_sampler.py --steps 1000 100 50 10 --batch 10 --out results/diffusion_sampler_cost
+    python scripts/bench/diffusion_sampler.py --steps 1000 100 50 10 --batch 10 --out results/diffusion_sampler_cost
 """
 
 from __future__ import annotations

@@ -3,9 +3,9 @@ reward for a config with `reward_model: null`) against the raw step rate of the 
 with random actions, measured in the same run (interleaved rounds, medians), plus gymnasium's
 SyncVectorEnv over the same envs for reference.
 
-    python scripts/bench_throughput.py --task maze --config configs/maze/drail.yaml --rounds 3 \
+    python scripts/bench/throughput.py --task maze --config configs/maze/drail.yaml --rounds 3 \
         --out results/throughput_maze
-    python scripts/bench_throughput.py --task walker --config configs/walker/expert_ppo.yaml \
+    python scripts/bench/throughput.py --task walker --config configs/walker/expert_ppo.yaml \
         --rounds 3 --iterations 4 --out results/throughput_walker_ppo -- --compile=true
 """
 

@@ -2,7 +2,7 @@
 side by side (interleaved rounds, medians, the same expert action sequence), and the pixel
 difference between the two on recorded expert trajectories, plus a PNG of frames side by side.
 
-    python scripts/bench_car_racing_render.py --rounds 3 --out results/car_racing_render
+    python scripts/bench/car_racing_render.py --rounds 3 --out results/car_racing_render
 
 Speed: per round, each path replays the same recorded actions from the same seeded reset;
 "gymnasium CarRacing-v3" is the bare env (its own 96x96 RGB state, no gray/resize) for context.
@@ -171,7 +171,7 @@ def main() -> None:
     for c in comparisons:
         del c["_frames"]
 
-    command = "python scripts/bench_car_racing_render.py " + " ".join(
+    command = "python scripts/bench/car_racing_render.py " + " ".join(
         [f"--rounds {args.rounds}", f"--speed_steps {args.speed_steps}"]
         + [
             "--compare_seeds " + " ".join(map(str, args.compare_seeds)),

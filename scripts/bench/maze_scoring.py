@@ -7,7 +7,7 @@ datasets it never saw (expert seeds from 1000, random seeds from 1000) into scor
 the script reports the score distributions of both and the probability that a random expert
 frame outscores a random random-policy frame (AUC).
 
-    python scripts/bench_maze_scoring.py --episodes 30 --steps 2000 --out results/maze_scoring
+    python scripts/bench/maze_scoring.py --episodes 30 --steps 2000 --out results/maze_scoring
 """
 
 from __future__ import annotations
@@ -140,7 +140,7 @@ def main() -> None:
         "expert_test": summary(expert),
         "random_test": summary(random),
         "auc_expert_above_random": auc,
-        "command": f"python scripts/bench_maze_scoring.py --episodes {args.episodes} --steps {args.steps}",
+        "command": f"python scripts/bench/maze_scoring.py --episodes {args.episodes} --steps {args.steps}",
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".json").write_text(json.dumps(result, indent=2) + "\n")

@@ -9,7 +9,7 @@ the latter). Every row first trains `--warmup` steps, so that the optimizer stat
 steady state of a long run (Adam moments of the diffusion policy's timestep tables turn
 denormal after ~850 steps); rounds alternate the rows; the median round is reported.
 
-    python scripts/bench_offline_step.py --steps 300 --rounds 5 --warmup 3000 --out results/offline_step_cost
+    python scripts/bench/offline_step.py --steps 300 --rounds 5 --warmup 3000 --out results/offline_step_cost
 """
 
 from __future__ import annotations
@@ -116,7 +116,7 @@ def main() -> None:
                 }
             )
     command = (
-        "python scripts/bench_offline_step.py "
+        "python scripts/bench/offline_step.py "
         + f"--steps {args.steps} --rounds {args.rounds} --warmup {args.warmup} --out {args.out}"
     )
     lines = [

@@ -2,7 +2,7 @@
 CPU fast path (channels-last memory + the NHWC GroupNorm kernel) saves, in the same run.
 
 The reward model is `configs/car_racing/drail.yaml`'s (U-Net 4/8/16, GroupNorm(4), 2 ResNet
-layers per level, T = 1000), built as `scripts/bench_vision_models.py` builds it, on 2 x 64 x 64
+layers per level, T = 1000), built as `scripts/bench/vision_models.py` builds it, on 2 x 64 x 64
 uint8 frames and 3-D actions. One minibatch = 128 expert + 128 agent samples, both labels, i.e.
 one U-Net forward + backward over 512 inputs, then the Adam step. Every variant starts from the
 same weights and inputs; its first loss and gradients are compared with the baseline's. Then
@@ -12,7 +12,7 @@ its 4-D inputs; ops without one, e.g. the embedding MLPs and Adam, are "other").
 thread; the background jobs (`outputs/bench_bg.pgid`, `outputs/experts/*.pgid`) are paused while
 each variant is timed and resumed in between, also on failure.
 
-    python scripts/bench_unet_profile.py --out results/unet_profile
+    python scripts/bench/unet_profile.py --out results/unet_profile
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import yaml
 from torch.profiler import ProfilerActivity, profile
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_vision_models import IMAGE, MINIBATCH, median_ms, observations, signal_group  # noqa: E402
+from vision_models import IMAGE, MINIBATCH, median_ms, observations, signal_group  # noqa: E402
 
 import lerobot_drail.vision as vision  # noqa: E402
 from lerobot_drail.group_norm import available as kernel_available  # noqa: E402
@@ -42,7 +42,7 @@ from lerobot_drail.group_norm import group_norm_nhwc  # noqa: E402
 from lerobot_drail.rewards.drail.configuration_drail import DrailConfig  # noqa: E402
 from lerobot_drail.rewards.drail.modeling_drail import DrailRewardModel  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "car_racing" / "drail.yaml"
 
 

@@ -12,8 +12,8 @@ carries the finished runs forward: a seed with a final evaluation there is neith
 dropped from the table when its folder is gone (a folder's own result takes precedence).
 `--fresh` ignores the previous report.
 
-    python scripts/bench_comparison.py --task maze --seeds 1 2 3 --total_env_steps 5000000
-    python scripts/bench_comparison.py --task maze --report_only   # table and plot from the runs
+    python scripts/bench/comparison.py --task maze --seeds 1 2 3 --total_env_steps 5000000
+    python scripts/bench/comparison.py --task maze --report_only   # table and plot from the runs
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_maze_learning import eval_curve, launch, run_dir, run_queue, untrained_baseline  # noqa: E402
+from maze_learning import eval_curve, launch, run_dir, run_queue, untrained_baseline  # noqa: E402
 
 OFFLINE = ("bc", "diffusion_mlp")
 ONLINE = ("gail", "gail_gp", "wail", "diffail", "drail")

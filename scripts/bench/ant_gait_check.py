@@ -1,6 +1,6 @@
 """How an AntReach policy moves: success, final distance and flips, by goal direction.
 
-    python scripts/ant_gait_check.py --checkpoint outputs/experts/ant_reach/seed1/checkpoints/last
+    python scripts/bench/ant_gait_check.py --checkpoint outputs/experts/ant_reach/seed1/checkpoints/last
 
 Runs `--episodes` seeded episodes (seeds from `--seed`) with the policy's mean action at the
 demonstration noise level and reports, overall and per 30-degree bin of the goal angle, the

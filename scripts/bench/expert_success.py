@@ -4,7 +4,7 @@ Episode i of every (task, level) resets the env with seed `seed + i`; the expert
 `lerobot-drail-convert` records with. As a same-run baseline, a uniformly random policy runs on
 the same seeded episodes.
 
-    python scripts/bench_expert_success.py --tasks fetch_push fetch_pick --option noise \
+    python scripts/bench/expert_success.py --tasks fetch_push fetch_pick --option noise \
         --levels 1.0 1.25 1.5 1.75 2.0 --episodes 100 --out results/expert_success_fetch
 """
 

@@ -4,9 +4,9 @@ Runs `lerobot-drail-train` once per seed (in parallel with --jobs, each resumabl
 the same command continues unfinished runs from their last checkpoint), then writes a table
 (markdown + JSON) and a plot of the periodic evaluations (100 episodes each).
 
-    python scripts/bench_maze_learning.py --config configs/maze/drail.yaml --seeds 1 2 3 \
+    python scripts/bench/maze_learning.py --config configs/maze/drail.yaml --seeds 1 2 3 \
         --total_env_steps 5000000 --eval_every 500000 --jobs 3 --out results/maze_drail_learning
-    python scripts/bench_maze_learning.py ... --report_only   # table and plot from existing runs
+    python scripts/bench/maze_learning.py ... --report_only   # table and plot from existing runs
 """
 
 from __future__ import annotations

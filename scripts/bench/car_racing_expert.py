@@ -2,7 +2,7 @@
 check on a few tracks that the reference path gives the same returns (the expert steers from
 the track geometry and the car's body, so the renderer must not change its episodes).
 
-    python scripts/measure_car_racing_expert.py --seeds 1000-1019 2000-2019 --reference_tracks 3 \
+    python scripts/bench/car_racing_expert.py --seeds 1000-1019 2000-2019 --reference_tracks 3 \
         --out results/expert_car_racing
 """
 
@@ -93,7 +93,7 @@ def main() -> None:
     ]
     elapsed = time.perf_counter() - start
 
-    command = "python scripts/measure_car_racing_expert.py " + " ".join(
+    command = "python scripts/bench/car_racing_expert.py " + " ".join(
         [
             "--seeds " + " ".join(args.seeds),
             f"--reference_tracks {args.reference_tracks}",

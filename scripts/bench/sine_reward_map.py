@@ -7,9 +7,9 @@ discriminator on an (s, a) grid through the reward models' public API (`predict_
 states) and plots D = sigmoid(reward - offset). DRAIL's D is stochastic (one diffusion timestep
 and noise draw per evaluation), so its map is the mean over `--draws` evaluations.
 
-    python scripts/plot_sine_reward_map.py                      # train both (1M env steps each), plot
-    python scripts/plot_sine_reward_map.py --steps 300000 --out_dir outputs/sine_map_short
-    python scripts/plot_sine_reward_map.py --drail_run <run> --gail_run <run>   # plot existing runs
+    python scripts/bench/sine_reward_map.py                      # train both (1M env steps each), plot
+    python scripts/bench/sine_reward_map.py --steps 300000 --out_dir outputs/sine_map_short
+    python scripts/bench/sine_reward_map.py --drail_run <run> --gail_run <run>   # plot existing runs
 
 Writes `results/sine_reward_map.png` and `results/sine_reward_map.json` (grid summary numbers).
 """
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 METHODS = ("drail", "gail")
 
 
@@ -237,7 +237,7 @@ def main() -> None:
 
     report = {
         "commands": commands,
-        "plot_command": "python scripts/plot_sine_reward_map.py " + " ".join(sys.argv[1:]),
+        "plot_command": "python scripts/bench/sine_reward_map.py " + " ".join(sys.argv[1:]),
         "steps": args.steps,
         "seed": args.seed,
         "draws": args.draws,

@@ -3,7 +3,7 @@ with an uninterrupted run of the same config: every metric of `metrics.jsonl` bu
 wall-clock ones, and every tensor of every checkpoint both runs have (policy, reward model,
 optimizer, RNG and loop state). Exits 1 on any difference and writes a markdown report.
 
-    python scripts/fault_injection.py --kills 4 --seed 0 --out results/fault_injection.md
+    python scripts/bench/fault_injection.py --kills 4 --seed 0 --out results/fault_injection.md
 
 Kills land anywhere: before the first checkpoint, inside a checkpoint write, in the final
 evaluation. Each kill is followed by `lerobot-drail-train ... --resume=true` (a folder killed
@@ -28,7 +28,7 @@ from safetensors.torch import load_file
 
 from lerobot_drail.checkpoint import WALL_CLOCK_FIELDS, checkpoints_in, reproducible_metrics
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 N_ENVS, N_STEPS = 8, 256  # one PPO iteration
 
 
@@ -214,7 +214,7 @@ def main() -> int:
     problems = metric_problems + tensor_problems
     n_common = len({p.name for p in checkpoints_in(full)} & {p.name for p in checkpoints_in(killed)})
     verdict = "identical" if not problems else f"{len(problems)} difference(s)"
-    invocation = "python scripts/fault_injection.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    invocation = "python scripts/bench/fault_injection.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     report = [
         "# Fault injection: kill -9 and resume",
         "",

@@ -9,7 +9,7 @@ torch thread; each figure is the median of several repetitions after a warm-up. 
 background benchmark is paused while timing (`outputs/bench_bg.pgid`), as are any processes
 given with --pause_pids; both are resumed afterwards, also on failure.
 
-    python scripts/bench_vision_models.py --out results/vision_model_cost
+    python scripts/bench/vision_models.py --out results/vision_model_cost
 """
 
 from __future__ import annotations
@@ -274,7 +274,7 @@ def main() -> None:
     ap.add_argument("--pause_pids", type=int, nargs="*", default=[], help="also pause these processes")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    pgid_file = Path(__file__).resolve().parents[1] / "outputs" / "bench_bg.pgid"
+    pgid_file = Path(__file__).resolve().parents[2] / "outputs" / "bench_bg.pgid"
     load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
     signal_group(pgid_file, signal.SIGSTOP)
     signal_pids(args.pause_pids, signal.SIGSTOP)
