@@ -3,6 +3,7 @@ without redoing finished runs, bad sweep files fail in one line, statistics by h
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -116,6 +117,16 @@ def test_killed_sweep_resumes_and_reports(maze_dataset, tmp_path, capsys):
         assert (out / name).is_file(), name
     text = (out / "report.md").read_text()
     assert "| maze | - | mean +- std |" in text and "DRAIL" in text and "61.6 +- 4.0" in text  # paper's BC
+    assert "untrained" not in text  # evaluated only when asked
+
+    report_main([str(out), f"--out={tmp_path / 'with_untrained'}", "--untrained=true"])
+    data = json.loads((tmp_path / "with_untrained.json").read_text())
+    untrained = [r for r in data["runs"] if r["method"] == "untrained"]
+    # One evaluation for the seed, with the DRAIL run's protocol (2 episodes: 0, 50 or 100 %).
+    assert [(r["task"], r["seed"]) for r in untrained] == [("maze", 1)]
+    assert untrained[0]["final"] in (0.0, 50.0, 100.0)
+    text = (tmp_path / "with_untrained.md").read_text()
+    assert "| task | setting | | untrained | BC | DRAIL |" in text and "randomly initialised" in text
 
 
 def test_bad_sweep_files_fail_in_one_line(tmp_path, capsys):
@@ -196,8 +207,10 @@ def test_report_reads_the_committed_comparison():
     assert bc["iqm"] == pytest.approx(185 / 3)  # 3 seeds: the IQM is the mean
     assert bc["paper"] == [61.6, 3.98]
     assert {c["method"] for c in summary["cells"]} == {
-        "bc", "diffusion_mlp", "gail", "gail_gp", "wail", "diffail", "drail"
+        "untrained", "bc", "diffusion_mlp", "gail", "gail_gp", "wail", "diffail", "drail"
     }
+    untrained = next(c for c in summary["cells"] if c["method"] == "untrained")
+    assert untrained["final_per_seed"] == {1: 6.0, 2: 12.0, 3: 17.0}  # its untrained_per_seed
 
 
 def test_summary_of_an_axis_study_by_hand():

@@ -1,8 +1,8 @@
-"""`lerobot-drail-report`: tables and plots of a sweep (or of a `scripts/bench_comparison.py` JSON).
+"""`lerobot-drail-report`: tables and plots of a sweep (or of a comparison JSON in `results/`).
 
-    lerobot-drail-report outputs/sweeps/generalization_cpu            # -> <sweep>/report.md/.json/*.png
-    lerobot-drail-report outputs/sweeps/generalization_cpu --out=results/maze_generalization
-    lerobot-drail-report results/maze_comparison.json --out=/tmp/maze_comparison
+lerobot-drail-report outputs/sweeps/generalization_cpu            # -> <sweep>/report.md/.json/*.png
+lerobot-drail-report outputs/sweeps/generalization_cpu --out=results/maze_generalization --untrained=true
+lerobot-drail-report results/maze_comparison.json --out=/tmp/maze_comparison
 """
 
 # No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
@@ -23,6 +23,9 @@ class ReportConfig:
 
     sweep_dir: str | None = None  # a sweep folder, or a bench_comparison JSON
     out: str | None = None  # path prefix; default <sweep_dir>/report (<json stem>_report for a JSON)
+    # Add an `untrained` column: each seed's randomly initialised PPO policy, evaluated with the
+    # protocol of that seed's online runs (one evaluation per task, setting and seed: minutes).
+    untrained: bool = False
     bootstrap_reps: int = 2000
     bootstrap_seed: int = 0
 
@@ -42,7 +45,7 @@ def _report(cfg: ReportConfig) -> None:
         out = Path(cfg.out)
     else:
         out = source.with_name(source.stem + "_report") if source.is_file() else source / "report"
-    for path in write_report(source, out, cfg.bootstrap_reps, cfg.bootstrap_seed):
+    for path in write_report(source, out, cfg.bootstrap_reps, cfg.bootstrap_seed, cfg.untrained):
         print(f"wrote {path}")
 
 

@@ -2,7 +2,9 @@
 std, IQM with a 95 % bootstrap CI), aggregates across tasks (stratified bootstrap), learning
 curves, one plot per study axis, and the paper's numbers beside ours; md + png + json.
 
-Also reads the JSON of `scripts/bench_comparison.py` (e.g. `results/maze_comparison.json`)."""
+With `untrained=True`, an `untrained` column: each seed's randomly initialised PPO policy,
+evaluated with the protocol of that seed's online runs. Also reads the JSON of the former
+`scripts/bench_comparison.py` (`results/maze_comparison*.json`), untrained column included."""
 
 from __future__ import annotations
 
@@ -17,7 +19,9 @@ from lerobot_drail.sweep.grid import final_eval_info, format_value
 from lerobot_drail.sweep.paper import paper_result
 from lerobot_drail.sweep.stats import iqm, mean_std, stratified_bootstrap_ci
 
+UNTRAINED = "untrained"
 LABELS = {
+    UNTRAINED: "untrained",
     "bc": "BC",
     "diffusion_mlp": "Diffusion Policy",
     "gail": "GAIL",
@@ -96,7 +100,7 @@ def collect_sweep(sweep_dir: Path) -> list[RunResult]:
 
 
 def collect_comparison(path: Path) -> list[RunResult]:
-    """The runs recorded in a `scripts/bench_comparison.py` JSON (finished runs only)."""
+    """The runs recorded in a comparison JSON of the former `scripts/bench_comparison.py` (finished runs only)."""
     data = json.loads(path.read_text())
     task = data["task"]
     results = []
@@ -105,7 +109,69 @@ def collect_comparison(path: Path) -> list[RunResult]:
         for seed, final in entry.get("final_per_seed", {}).items():
             curve = [(int(s), float(v)) for s, v in curves.get(seed, [])]
             results.append(RunResult(task, method, int(seed), None, None, "success", float(final), curve))
+    seeds = data.get("seeds") or sorted({r.seed for r in results})
+    for seed, value in zip(seeds, data.get("untrained_per_seed", []), strict=False):
+        results.append(RunResult(task, UNTRAINED, seed, None, None, "success", float(value)))
     return results
+
+
+def untrained_results(results: list[RunResult], sweep_dir: Path) -> list[RunResult]:
+    """For every task, setting and seed with an online run that has a checkpoint: the freshly
+    initialised PPO policy of that run's config and seed (the policy its training started
+    from, up to the draws made before it), evaluated with the run's evaluation settings and
+    env options. Runs whose evaluation-relevant config is the same share one evaluation."""
+    import draccus
+
+    from lerobot_drail import checkpoint as ckpt
+    from lerobot_drail.configs import TrainConfig
+    from lerobot_drail.tasks import get_task
+
+    baselines, done = [], {}
+    points = sorted(
+        {
+            (r.task, r.axis, r.value, r.seed, r.method)
+            for r in results
+            if r.method not in (*OFFLINE, UNTRAINED)
+        },
+        key=lambda p: (p[0], p[1] or "", p[2] or 0.0, p[3], _method_key(p[4])),
+    )
+    seen: set[tuple] = set()
+    for task, axis, value, seed, method in points:
+        if (task, axis, value, seed) in seen:
+            continue
+        run_dir = (
+            sweep_dir / task / method / (f"{axis}={format_value(value)}" if axis else "") / f"seed{seed}"
+        )
+        last = ckpt.last_checkpoint(run_dir)
+        if last is None:
+            continue
+        seen.add((task, axis, value, seed))
+        cfg = draccus.parse(
+            TrainConfig, config_path=str(last / ckpt.PRETRAINED_MODEL_DIR / ckpt.TRAIN_CONFIG_NAME), args=[]
+        )
+        key = json.dumps(
+            [cfg.task, cfg.seed, cfg.env_options, draccus.encode(cfg.eval), draccus.encode(cfg.policy)],
+            sort_keys=True,
+            default=str,
+        )
+        if key not in done:
+            done[key] = _evaluate_untrained(cfg, get_task(cfg.task))
+        baselines.append(RunResult(task, UNTRAINED, seed, axis, value, task_metric(task), done[key]))
+    return baselines
+
+
+def _evaluate_untrained(cfg: Any, task: Any) -> float:
+    import torch
+    from lerobot.utils.random_utils import set_seed
+
+    from lerobot_drail.training.online import configure_models
+    from lerobot_drail.training.run import run_evaluation
+
+    torch.set_num_threads(cfg.torch_threads)
+    set_seed(cfg.seed)
+    policy, _ = configure_models(cfg, task)
+    overall = run_evaluation(policy, task, cfg)["overall"]
+    return float(overall["pc_success"] if task.success_metric else overall["avg_sum_reward"])
 
 
 def collect(source: Path) -> list[RunResult]:
@@ -164,10 +230,20 @@ def summarise(results: list[RunResult], reps: int = 2000, seed: int = 0) -> dict
             continue
         point, low, high = stratified_bootstrap_ci(list(strata.values()), iqm, reps, seed=seed)
         aggregate.append(
-            {"axis": axis, "value": value, "method": method, "tasks": sorted(strata), "iqm": point,
-             "iqm_ci": [low, high]}
+            {
+                "axis": axis,
+                "value": value,
+                "method": method,
+                "tasks": sorted(strata),
+                "iqm": point,
+                "iqm_ci": [low, high],
+            }
         )
-    return {"cells": cells, "aggregate": aggregate, "bootstrap": {"reps": reps, "seed": seed, "confidence": 0.95}}
+    return {
+        "cells": cells,
+        "aggregate": aggregate,
+        "bootstrap": {"reps": reps, "seed": seed, "confidence": 0.95},
+    }
 
 
 def _fmt(x: float, metric: str) -> str:
@@ -188,7 +264,13 @@ def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
         "CarRacing), mean +- std over seeds; then the interquartile mean (IQM) with its 95 % "
         f"bootstrap confidence interval ({summary['bootstrap']['reps']} resamples of the seeds); then the "
         "paper's converged mean +- std where the paper reports that setting. `n/m`: seeds finished "
-        "of those in the sweep.",
+        "of those in the sweep."
+        + (
+            " untrained: each seed's randomly initialised PPO policy, evaluated with that seed's runs' "
+            "protocol (same env options, episodes and evaluation seeds)."
+            if any(c["method"] == UNTRAINED for c in cells)
+            else ""
+        ),
         "",
         "| task | setting | | " + " | ".join(LABELS.get(m, m) for m in methods) + " |",
         "|---|---|---|" + "---:|" * len(methods),
@@ -214,7 +296,9 @@ def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
             else:
                 measured.append(f"none finished (0/{c['n_runs']})")
                 robust.append("")
-            paper.append(f"{_fmt(c['paper'][0], metric)} +- {_fmt(c['paper'][1], metric)}" if c["paper"] else "-")
+            paper.append(
+                f"{_fmt(c['paper'][0], metric)} +- {_fmt(c['paper'][1], metric)}" if c["paper"] else "-"
+            )
         setting = _setting(axis, value)
         lines.append(f"| {task} | {setting} | mean +- std | " + " | ".join(measured) + " |")
         lines.append("| | | IQM [95 % CI] | " + " | ".join(robust) + " |")
@@ -238,9 +322,12 @@ def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
     lines += ["", "Per seed (final evaluation):", ""]
     for c in cells:
         per_seed = ", ".join(
-            f"seed {s}: {'unfinished' if v is None else _fmt(v, c['metric'])}" for s, v in c["final_per_seed"].items()
+            f"seed {s}: {'unfinished' if v is None else _fmt(v, c['metric'])}"
+            for s, v in c["final_per_seed"].items()
         )
-        lines.append(f"- {c['task']} {_setting(c['axis'], c['value'])} {LABELS.get(c['method'], c['method'])}: {per_seed}")
+        lines.append(
+            f"- {c['task']} {_setting(c['axis'], c['value'])} {LABELS.get(c['method'], c['method'])}: {per_seed}"
+        )
     if plots:
         lines += ["", "Plots:", ""] + [f"- `{p}`" for p in plots]
     return "\n".join(lines) + "\n"
@@ -264,17 +351,24 @@ def plot_curves(results: list[RunResult], path: Path, task: str) -> None:
         for i, method in enumerate(methods):
             color = colors[i % len(colors)]
             these = [r for r in runs if (r.axis, r.value, r.method) == (axis, value, method)]
-            if method in OFFLINE:
+            if method in (*OFFLINE, UNTRAINED):
                 finals = [r.final for r in these if r.final is not None]
                 if finals:
-                    ax.axhline(mean_std(finals)[0], color=color, ls="--", label=f"{LABELS.get(method, method)} (final)")
+                    ax.axhline(
+                        mean_std(finals)[0],
+                        color=color,
+                        ls="--",
+                        label=f"{LABELS.get(method, method)} (final)",
+                    )
                 continue
             steps = sorted({s for r in these for s, _ in r.curve})
             if not steps:
                 continue
             stats = [mean_std([v for r in these for s, v in r.curve if s == step]) for step in steps]
             means = [m for m, _ in stats]
-            ax.plot(steps, means, color=color, lw=2, label=f"{LABELS.get(method, method)} ({len(these)} seeds)")
+            ax.plot(
+                steps, means, color=color, lw=2, label=f"{LABELS.get(method, method)} ({len(these)} seeds)"
+            )
             ax.fill_between(
                 steps, [m - s for m, s in stats], [m + s for m, s in stats], color=color, alpha=0.12
             )
@@ -304,11 +398,24 @@ def plot_axis(summary: dict[str, Any], path: Path, task: str, axis: str) -> None
         these = sorted((c for c in cells if c["method"] == method), key=lambda c: c["value"])
         xs = [c["value"] for c in these]
         color = colors[i % len(colors)]
-        ax.errorbar(xs, [c["mean"] for c in these], yerr=[c["std"] for c in these], color=color, marker="o",
-                    capsize=3, label=LABELS.get(method, method))
+        ax.errorbar(
+            xs,
+            [c["mean"] for c in these],
+            yerr=[c["std"] for c in these],
+            color=color,
+            marker="o",
+            capsize=3,
+            label=LABELS.get(method, method),
+        )
         paper = [(c["value"], c["paper"][0]) for c in these if c["paper"]]
         if paper:
-            ax.plot(*zip(*paper, strict=True), color=color, ls="--", alpha=0.6, label=f"{LABELS.get(method, method)} (paper)")
+            ax.plot(
+                *zip(*paper, strict=True),
+                color=color,
+                ls="--",
+                alpha=0.6,
+                label=f"{LABELS.get(method, method)} (paper)",
+            )
     ax.set_xlabel(axis)
     ax.set_ylabel("success rate (%)" if cells and cells[0]["metric"] == "success" else "return")
     ax.set_title(f"{task}: final evaluation against {axis} (mean +- std over seeds)")
@@ -319,10 +426,15 @@ def plot_axis(summary: dict[str, Any], path: Path, task: str, axis: str) -> None
     plt.close(fig)
 
 
-def write_report(source: Path, out: Path, reps: int = 2000, seed: int = 0) -> list[Path]:
+def write_report(
+    source: Path, out: Path, reps: int = 2000, seed: int = 0, untrained: bool = False
+) -> list[Path]:
     """Write `<out>.md`, `<out>.json` and the plots `<out>_curves_<task>.png`,
-    `<out>_<axis>_<task>.png`; returns the files written."""
+    `<out>_<axis>_<task>.png`; returns the files written. `untrained`: add the untrained
+    column (evaluates policies: minutes)."""
     results = collect(source)
+    if untrained and source.is_dir():
+        results += untrained_results(results, source)
     summary = summarise(results, reps, seed)
     out.parent.mkdir(parents=True, exist_ok=True)
     written = []
