@@ -40,6 +40,25 @@ def observation_key(input_features: dict[str, PolicyFeature]) -> str:
     return OBS_STATE
 
 
+class ReadsObservation:
+    """For configs with `input_features` (policies and reward models alike): the observation
+    they read and its shape."""
+
+    @property
+    def obs_key(self) -> str:
+        """`observation.image` if the model has that input, else `observation.state`."""
+        return observation_key(self.input_features)
+
+    @property
+    def image_shape(self) -> tuple[int, int, int] | None:
+        """(C, H, W) of the image input, None for a state model."""
+        return image_shape_of(self.input_features)
+
+    @property
+    def obs_shape(self) -> tuple[int, ...]:
+        return tuple(self.input_features[self.obs_key].shape)
+
+
 def image_shape_of(input_features: dict[str, PolicyFeature]) -> tuple[int, int, int] | None:
     """The (C, H, W) of the `observation.image` input, or None for a vector model."""
     if observation_key(input_features) != OBS_IMAGE:

@@ -9,11 +9,11 @@ from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.optim.optimizers import AdamConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 
-from lerobot_drail.features import image_shape_of, observation_key
+from lerobot_drail.features import ReadsObservation
 
 
 @dataclass
-class StatePolicyConfig(PreTrainedConfig):
+class StatePolicyConfig(ReadsObservation, PreTrainedConfig):
     """A policy from `observation.state` (an MLP) or `observation.image` (a CNN trunk, see
     `lerobot_drail.vision`) to `action`, one step at a time (no chunks). The trunk follows the
     input feature: a VISUAL `observation.image` of shape (C, H, W) selects the image networks.
@@ -63,16 +63,6 @@ class StatePolicyConfig(PreTrainedConfig):
 
     def get_scheduler_preset(self) -> None:
         return None
-
-    @property
-    def obs_key(self) -> str:
-        """The observation the policy reads: `observation.image` if it has one, else `observation.state`."""
-        return observation_key(self.input_features)
-
-    @property
-    def image_shape(self) -> tuple[int, int, int] | None:
-        """(C, H, W) of the image input, None for a state policy."""
-        return image_shape_of(self.input_features)
 
     def validate_features(self) -> None:
         key = self.obs_key

@@ -12,12 +12,12 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_drail.features import image_shape_of, observation_features, observation_key
+from lerobot_drail.features import ReadsObservation, observation_features
 from lerobot_drail.optim import RMSpropConfig
 
 
 @dataclass
-class AdversarialRewardConfig(RewardModelConfig):
+class AdversarialRewardConfig(ReadsObservation, RewardModelConfig):
     """Options shared by every adversarial reward model."""
 
     hidden_dims: list[int] = field(default_factory=lambda: [128, 128, 128])
@@ -77,19 +77,6 @@ class AdversarialRewardConfig(RewardModelConfig):
                     f"reward model {self.type!r} needs input feature {key!r}; "
                     f"got {sorted(self.input_features)} (set them with config.set_dims)"
                 )
-
-    @property
-    def obs_key(self) -> str:
-        """`observation.image` for a pixel discriminator, else `observation.state`."""
-        return observation_key(self.input_features)
-
-    @property
-    def image_shape(self) -> tuple[int, int, int] | None:
-        return image_shape_of(self.input_features)
-
-    @property
-    def obs_shape(self) -> tuple[int, ...]:
-        return tuple(self.input_features[self.obs_key].shape)
 
     @property
     def obs_dim(self) -> int:
