@@ -3,9 +3,9 @@
 # evaluation every 500k; BC: 500 epochs. Each coverage's 100 demonstrations are recorded by the
 # sweep when missing (outputs/datasets/maze_expert_cov<c>). Training and evaluation on all 26
 # cells (the task's train_options), 100 evaluation episodes, as the paper.
-# Measured on a 2-core machine, 2 runs at once: about 6 min per DRAIL run and 8.5 min per GAIL
-# run with nothing else running, 11 min per BC run beside the test suite; seed 1's 12 runs took
-# 1 h 25 min beside the test suite and other training. Expect 2-3 h for all 36:
+# Measured on a 2-core machine, 2 runs at once, with nothing else running: about 4.5 min per BC
+# run, 8 min per GAIL run and 6 min per DRAIL run, so about 40 min per seed and 2 h for all 36
+# (seed 1's 12 runs took 1 h 25 min beside the test suite and other training):
 #   lerobot-drail-sweep --config_path=configs/sweeps/generalization_cpu.yaml
 #   lerobot-drail-report outputs/sweeps/generalization_cpu --out=results/maze_generalization --untrained=true
 output_dir: outputs/sweeps/generalization_cpu
