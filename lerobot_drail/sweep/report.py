@@ -49,6 +49,7 @@ class RunResult:
     metric: str  # "success" (%) or "return"
     final: float | None
     curve: list[tuple[int, float]] = field(default_factory=list)
+    run_dir: str | None = None  # the run folder, for runs read from a sweep
 
 
 def task_metric(task: str) -> str:
@@ -95,7 +96,9 @@ def collect_sweep(sweep_dir: Path) -> list[RunResult]:
             overall = info["overall"]
             final = overall["pc_success"] if metric == "success" else overall["avg_sum_reward"]
         curve = _curve(seed_dir / "metrics.jsonl", metric)
-        results.append(RunResult(task, method, int(match["seed"]), axis, value, metric, final, curve))
+        results.append(
+            RunResult(task, method, int(match["seed"]), axis, value, metric, final, curve, str(seed_dir))
+        )
     return results
 
 
@@ -115,7 +118,7 @@ def collect_comparison(path: Path) -> list[RunResult]:
     return results
 
 
-def untrained_results(results: list[RunResult], sweep_dir: Path) -> list[RunResult]:
+def untrained_results(results: list[RunResult]) -> list[RunResult]:
     """For every task, setting and seed with an online run that has a checkpoint: the freshly
     initialised PPO policy of that run's config and seed (the policy its training started
     from, up to the draws made before it), evaluated with the run's evaluation settings and
@@ -127,22 +130,16 @@ def untrained_results(results: list[RunResult], sweep_dir: Path) -> list[RunResu
     from lerobot_drail.tasks import get_task
 
     baselines, done = [], {}
-    points = sorted(
-        {
-            (r.task, r.axis, r.value, r.seed, r.method)
-            for r in results
-            if r.method not in (*OFFLINE, UNTRAINED)
-        },
-        key=lambda p: (p[0], p[1] or "", p[2] or 0.0, p[3], _method_key(p[4])),
+    online = sorted(
+        (r for r in results if r.method not in (*OFFLINE, UNTRAINED) and r.run_dir is not None),
+        key=lambda r: (r.task, r.axis or "", r.value or 0.0, r.seed, _method_key(r.method)),
     )
     seen: set[tuple] = set()
-    for task, axis, value, seed, method in points:
+    for r in online:
+        task, axis, value, seed = r.task, r.axis, r.value, r.seed
         if (task, axis, value, seed) in seen:
             continue
-        run_dir = (
-            sweep_dir / task / method / (f"{axis}={format_value(value)}" if axis else "") / f"seed{seed}"
-        )
-        last = ckpt.last_checkpoint(run_dir)
+        last = ckpt.last_checkpoint(Path(r.run_dir))
         if last is None:
             continue
         seen.add((task, axis, value, seed))
@@ -434,7 +431,7 @@ def write_report(
     column (evaluates policies: minutes)."""
     results = collect(source)
     if untrained and source.is_dir():
-        results += untrained_results(results, source)
+        results += untrained_results(results)
     summary = summarise(results, reps, seed)
     out.parent.mkdir(parents=True, exist_ok=True)
     written = []
