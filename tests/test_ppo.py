@@ -41,6 +41,24 @@ def test_gae_bootstraps_through_truncation():
     assert torch.allclose(adv[:, 0], torch.tensor([3.326, 3.3, 3.4]))
 
 
+def test_gae_equals_the_stepwise_recursion_exactly():
+    g = torch.Generator().manual_seed(0)
+    T, N, gamma, lam = 64, 8, 0.99, 0.95
+    rewards, values = torch.randn(T, N, generator=g), torch.randn(T, N, generator=g) * 5
+    done = (torch.rand(T, N, generator=g) < 0.1).float()
+    bootstrap = torch.randn(T, N, generator=g) * done * (torch.rand(T, N, generator=g) < 0.5)
+    last_value = torch.randn(N, generator=g)
+    expected, gae = torch.zeros(T, N), torch.zeros(N)
+    for t in reversed(range(T)):
+        next_value = last_value if t == T - 1 else values[t + 1]
+        not_done = 1.0 - done[t]
+        delta = rewards[t] + gamma * bootstrap[t] + gamma * next_value * not_done - values[t]
+        gae = delta + gamma * lam * not_done * gae
+        expected[t] = gae
+    adv, ret = compute_gae(rewards, values, done, bootstrap, last_value, gamma, lam)
+    assert torch.equal(adv, expected) and torch.equal(ret, expected + values)
+
+
 def test_ppo_loss_matches_reference():
     torch.manual_seed(0)
     policy = make_policy(init_log_std=-0.5)

@@ -47,16 +47,19 @@ def compute_gae(
     `done[t]` ends the episode after step t; `bootstrap[t]` = V(final obs) for steps truncated
     by the time limit (0 elsewhere), so a truncated step still sees gamma * V(s_T).
     """
-    n_steps = rewards.shape[0]
-    advantages = torch.zeros_like(rewards)
-    gae = torch.zeros_like(last_value)
+    not_done = 1.0 - done
+    next_values = torch.cat([values[1:], last_value[None]])
     rewards = rewards + gamma * bootstrap
-    for t in reversed(range(n_steps)):
-        next_value = last_value if t == n_steps - 1 else values[t + 1]
-        not_done = 1.0 - done[t]
-        delta = rewards[t] + gamma * next_value * not_done - values[t]
-        gae = delta + gamma * gae_lambda * not_done * gae
-        advantages[t] = gae
+    delta = rewards + gamma * next_values * not_done - values
+    decay = gamma * gae_lambda * not_done
+    advantages = torch.empty_like(rewards)
+    # Only the recursion is sequential: one multiply-add per step, written in place (the same
+    # arithmetic, in the same order, as computing each step's delta inside the loop).
+    gae = torch.zeros_like(last_value)
+    for delta_t, decay_t, out in zip(
+        reversed(delta.unbind(0)), reversed(decay.unbind(0)), reversed(advantages.unbind(0)), strict=True
+    ):
+        gae = torch.mul(decay_t, gae, out=out).add_(delta_t)
     return advantages, advantages + values
 
 
