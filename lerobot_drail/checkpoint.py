@@ -299,6 +299,7 @@ RESUMABLE_CHANGES = (
     "compile",
     "tensorboard",
     "torch_threads",
+    "ppo.fused_update",
     "dataset.root",
 )
 

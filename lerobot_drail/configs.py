@@ -38,6 +38,12 @@ class PPOHyperparameters:
     # Stop an update's remaining epochs once the mean minibatch KL to the rollout policy of an
     # epoch exceeds this (CleanRL's target_kl); None runs every epoch.
     target_kl: float | None = None
+    # State policies with a tanh or relu trunk and an Adam / AdamW optimiser: run each minibatch
+    # step as one hand-written forward, backward, gradient clip and fused Adam step on flat
+    # buffers (`training.fused_ppo`; the same numbers as autograd's step up to float rounding,
+    # 3.5x faster on Maze's update, results/ppo_update_speed.md). Pixel policies, other
+    # optimisers and `false` use autograd's step. A resumed run may change it.
+    fused_update: bool = True
 
     def __post_init__(self) -> None:
         if self.target_kl is not None and not self.target_kl > 0:
@@ -116,8 +122,9 @@ class TrainConfig:
     init_from: str | None = None
     save_every_env_steps: int = 1_000_000
     torch_threads: int = 1
-    # torch.compile the PPO minibatch loss (faster updates after ~20 s of compilation; needs a
-    # C++ compiler). Off by default.
+    # torch.compile the PPO minibatch step: the fused step where `ppo.fused_update` applies
+    # (state policies), else the loss. Faster updates after tens of seconds of compilation;
+    # needs a C++ compiler. Off by default.
     compile: bool = False
     progress: bool = True
     tensorboard: bool = False

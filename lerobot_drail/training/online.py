@@ -36,7 +36,7 @@ from lerobot_drail.optim import build_optimizer
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.rewards.base import AdversarialRewardConfig, AdversarialRewardModel
 from lerobot_drail.tasks import TaskSpec
-from lerobot_drail.training.ppo import ppo_loss, ppo_update, scale_by_return_std
+from lerobot_drail.training.ppo import ppo_update, scale_by_return_std
 from lerobot_drail.training.rollout import Rollout, RolloutCollector
 from lerobot_drail.training.run import TrainingLoop, TrainResult, load_expert, run_training
 
@@ -177,7 +177,6 @@ class OnlineLoop(TrainingLoop):
             self.optimizers["reward_model"] = self.reward_model.make_optimizer()
         # The env reward's return statistics (RL on the env reward); a reward model keeps its own.
         self.env_return_normalizer = RunningMeanStd((), clip=None)
-        self.loss_fn = torch.compile(ppo_loss, dynamic=False) if cfg.compile else ppo_loss
         self.steps_per_iteration = hp.n_envs * hp.n_steps
         self.n_units = iterations_for(cfg.total_env_steps, hp)
         self.running_return = torch.zeros(hp.n_envs)
@@ -218,7 +217,7 @@ class OnlineLoop(TrainingLoop):
             t2 = time.perf_counter()
             relabel_rewards(reward_model, rollout, self.running_return)
         t3 = time.perf_counter()
-        ppo_stats = ppo_update(policy, optimizer, rollout, hp, self.loss_fn)
+        ppo_stats = ppo_update(policy, optimizer, rollout, hp, compile=self.cfg.compile)
         t4 = time.perf_counter()
         self.done += 1
         recent = self.recent = (self.recent + self.collector.episodes.pop())[-100:]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import torch
@@ -9,6 +10,7 @@ import torch
 from lerobot_drail.configs import PPOHyperparameters
 from lerobot_drail.nn import RunningMeanStd
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
+from lerobot_drail.training.fused_ppo import FusedPPOStep, unsupported_reason
 from lerobot_drail.training.rollout import Rollout
 
 
@@ -106,11 +108,15 @@ def ppo_update(
     rollout: Rollout,
     hp: PPOHyperparameters,
     loss_fn: Callable[..., tuple[torch.Tensor, dict[str, torch.Tensor]]] = ppo_loss,
+    compile: bool = False,
 ) -> dict[str, float]:
     """GAE on the rollout's (relabelled) rewards, then n_epochs x n_minibatches PPO steps
     (fewer epochs when `hp.target_kl` stops the update early; `epochs` reports how many ran).
 
-    `loss_fn` is `ppo_loss` or a compiled version of it (`torch.compile(ppo_loss)`)."""
+    With `hp.fused_update`, `loss_fn` left at `ppo_loss` and a policy and optimizer that
+    `fused_ppo.FusedPPOStep` supports (state policies with Adam), each step is the fused one;
+    otherwise autograd's step on `loss_fn`. `compile` torch.compiles the fused step, or else
+    `ppo_loss` (a custom `loss_fn` is used as given)."""
     advantages, returns = compute_gae(
         rollout.rewards,
         rollout.values,
@@ -127,6 +133,13 @@ def ppo_update(
         advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
     batch = obs.shape[0]
     minibatch = batch // hp.n_minibatches
+    if loss_fn is ppo_loss:
+        if hp.fused_update and unsupported_reason(policy, optimizer) is None:
+            return _fused_update(
+                policy, optimizer, hp, obs, actions, old_log_probs, old_values, advantages, returns, compile
+            )
+        if compile:
+            loss_fn = _compiled_ppo_loss()
     params = [p for p in policy.parameters() if p.requires_grad]
     # Pixel observations (uint8 frames) cannot join the float table: gathered per minibatch.
     image_obs = obs.dim() > 2
@@ -169,6 +182,59 @@ def ppo_update(
     n_updates = epochs * hp.n_minibatches
     stats = {key: float(value) / n_updates for key, value in totals.items()}
     return stats | {"epochs": epochs} | update_diagnostics(policy, obs, actions, old_log_probs, hp.clip_range)
+
+
+@functools.cache
+def _compiled_ppo_loss() -> Callable[..., tuple[torch.Tensor, dict[str, torch.Tensor]]]:
+    return torch.compile(ppo_loss, dynamic=False)
+
+
+def _fused_update(
+    policy: PPOPolicy,
+    optimizer: torch.optim.Optimizer,
+    hp: PPOHyperparameters,
+    obs: torch.Tensor,
+    actions: torch.Tensor,
+    old_log_probs: torch.Tensor,
+    old_values: torch.Tensor,
+    advantages: torch.Tensor,
+    returns: torch.Tensor,
+    compile: bool,
+) -> dict[str, float]:
+    """`ppo_update`'s epochs with `FusedPPOStep` (state policies): the same shuffles (one
+    `randperm` per epoch), minibatches, early stop and statistics."""
+    step = FusedPPOStep(policy, optimizer, hp)
+    run = step.compiled_step if compile else step
+    lp_column, adv_column = step.columns(old_log_probs, advantages, obs.shape[0] // hp.n_minibatches)
+    scalars = [lp_column, old_values, adv_column, returns]
+    table = torch.cat([obs, actions, *(c[:, None] for c in scalars)], dim=1)
+    batch, n_mb = obs.shape[0], hp.n_minibatches
+    obs_end, actions_end = obs.shape[1], obs.shape[1] + actions.shape[1]
+    epochs = 0
+    try:
+        for _ in range(hp.n_epochs):
+            epochs += 1
+            kl_before = step.kl_total()
+            shuffled = table[torch.randperm(batch)]
+            # Every minibatch's views at once (per-op overhead): the scalar columns as rows.
+            rows = shuffled[:, actions_end:].T.contiguous().view(len(scalars), n_mb, -1)
+            minibatches = zip(
+                shuffled[:, :obs_end].view(n_mb, -1, obs_end).unbind(0),
+                shuffled[:, obs_end:actions_end].view(n_mb, -1, actions.shape[1]).unbind(0),
+                *(r.unbind(0) for r in rows),
+                strict=True,
+            )
+            for minibatch in minibatches:
+                run(*minibatch)
+            if hp.target_kl is not None and (step.kl_total() - kl_before) / n_mb > hp.target_kl:
+                break
+    finally:
+        step.close()
+    return (
+        step.stats()
+        | {"epochs": epochs}
+        | update_diagnostics(policy, obs, actions, old_log_probs, hp.clip_range)
+    )
 
 
 @torch.no_grad()
