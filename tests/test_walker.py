@@ -173,3 +173,45 @@ def test_min_return_is_refused_for_tasks_without_a_floor(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert e.value.code == 2 and len(err) == 1 and "--min_return applies to return-judged tasks" in err[0]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_lean_batched_env_matches_the_gymnasium_envs_bit_for_bit():
+    from lerobot_drail.tasks.base import BatchedEnv
+    from lerobot_drail.tasks.walker import WalkerBatchedEnv
+
+    task, n = get_task("walker"), 6
+
+    def shorten(runner):  # half the envs end by truncation after 40 steps, so both kinds of end occur
+        for env in runner.envs[::2]:
+            env.horizon = 40
+        return runner
+
+    lean = shorten(task.make_batched_env(n))
+    assert isinstance(lean, WalkerBatchedEnv)
+    generic = shorten(BatchedEnv([task.build_env() for _ in range(n)]))
+    assert np.array_equal(lean.reset(seed=11), generic.reset(seed=11))
+    rng = np.random.default_rng(0)
+    falls = truncations = 0
+    for step in range(600):
+        # Mostly small torques (the walker stays up for a while), sometimes large ones (it falls).
+        scale = 0.3 if step % 100 < 70 else 1.5
+        actions = rng.normal(0, scale, (n, 6)).astype(np.float32)
+        a, b = lean.step(actions), generic.step(actions)
+        for field in ("obs", "reward", "terminated", "truncated", "success", "final_obs"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (step, field)
+        falls += int(a.terminated.sum())
+        truncations += int(a.truncated.sum())
+        if step == 300:  # states cross over both ways and continue exactly
+            state_a, state_b = json_round_trip(lean.get_state()), json_round_trip(generic.get_state())
+            assert state_a == state_b
+            lean, generic = (
+                shorten(task.make_batched_env(n)),
+                shorten(BatchedEnv([task.build_env() for _ in range(n)])),
+            )
+            assert np.array_equal(lean.set_state(state_b), generic.set_state(state_a))
+    assert falls > 10 and truncations > 10
+    assert json_round_trip(lean.get_state()) == json_round_trip(generic.get_state())
+
+
+def json_round_trip(value):
+    return json.loads(json.dumps(value))

@@ -160,6 +160,20 @@ class BatchedEnv:
             self._obs[i] = obs
         return BatchStep(self._obs.copy(), reward, terminated, truncated, success, final_obs)
 
+    def _end_episodes(self, obs: np.ndarray, terminated: np.ndarray) -> np.ndarray:
+        """For runners that step the simulations themselves: count the step in every env, reset
+        the finished ones into their rows of `obs` (as `TaskEnv.step` then `reset` would) and keep
+        `obs` as the current observations. Returns the truncated flags."""
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        for i, env in enumerate(self.envs):
+            env = env.unwrapped
+            env.elapsed_steps += 1
+            truncated[i] = not terminated[i] and env.elapsed_steps >= env.horizon
+            if terminated[i] or truncated[i]:
+                obs[i], _ = env.reset()
+        self._obs[:] = obs
+        return truncated
+
     def get_state(self) -> dict[str, Any]:
         return {"obs": self._obs.tolist(), "envs": [env.get_state() for env in self.envs]}
 
