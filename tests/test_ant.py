@@ -239,3 +239,54 @@ def test_flip_penalty_is_validated():
         AntReachEnv(flip_penalty=5.0)
     with pytest.raises(ValueError, match="flip_penalty must be"):
         AntReachEnv(flip_termination=True, flip_penalty=-1.0)
+
+
+def test_lean_batched_env_matches_the_gymnasium_envs_bit_for_bit():
+    import json
+
+    from lerobot_drail.tasks.ant import AntReachBatchedEnv
+    from lerobot_drail.tasks.base import BatchedEnv
+
+    assert isinstance(TASK.make_batched_env(2), AntReachBatchedEnv)
+    options = [  # each env keeps its own options
+        TASK.train_options,
+        TASK.record_options,
+        {"noise": 0.05, "ctrl_cost": 0.005, "flip_termination": True},
+        {"noise": 0.01, "flip_termination": True, "flip_penalty": 5.0, "end_on_success": True},
+    ]
+
+    def runners(lean_first: bool = True):
+        make = [AntReachBatchedEnv, BatchedEnv] if lean_first else [BatchedEnv, AntReachBatchedEnv]
+        return [cls([AntReachEnv(**o) for o in options]) for cls in make]
+
+    def nudge(step: int, runner) -> None:
+        """Now and then put an ant next to its goal or upside down (the same in both runners)."""
+        i = (step // 7) % len(options)
+        env = runner.envs[i]
+        if step % 7 == 3:
+            _place(env, env.goal + [0.3, -0.2])
+        elif step % 7 == 5:
+            env.data.qpos[3:7] = [0.0, 1.0, 0.0, 0.0]
+            mujoco.mj_forward(env.model, env.data)
+
+    lean, generic = runners()
+    assert np.array_equal(lean.reset(seed=5), generic.reset(seed=5))
+    rng = np.random.default_rng(0)
+    counts = dict.fromkeys(("success", "terminated", "truncated", "flip"), 0)
+    for step in range(400):
+        nudge(step, lean)
+        nudge(step, generic)
+        actions = rng.uniform(-1, 1, (len(options), 8)).astype(np.float32)
+        a, b = lean.step(actions), generic.step(actions)
+        for field in ("obs", "reward", "terminated", "truncated", "success", "final_obs"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (step, field)
+        counts["success"] += int(a.success.sum())
+        counts["terminated"] += int(a.terminated.sum())
+        counts["truncated"] += int(a.truncated.sum())
+        counts["flip"] += int((a.terminated & ~a.success).sum())
+        if step == 200:  # states cross over both ways and continue exactly
+            state_a, state_b = (json.loads(json.dumps(r.get_state())) for r in (lean, generic))
+            assert state_a == state_b
+            generic, lean = runners(lean_first=False)
+            assert np.array_equal(lean.set_state(state_b), generic.set_state(state_a))
+    assert all(c > 5 for c in counts.values()), counts

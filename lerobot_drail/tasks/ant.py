@@ -59,7 +59,7 @@ from lerobot_drail.tasks.ant_layout import (
     OBS_NAMES,
 )
 from lerobot_drail.tasks.ant_symmetry import element_for_goal
-from lerobot_drail.tasks.base import TaskEnv, get_mujoco_state, set_mujoco_state
+from lerobot_drail.tasks.base import BatchedEnv, BatchStep, TaskEnv, get_mujoco_state, set_mujoco_state
 from lerobot_drail.tasks.registry import TaskSpec, register_task
 
 DESCRIPTION = "AntReach: walk the ant to the goal on the half circle"
@@ -211,6 +211,89 @@ class AntReachEnv(TaskEnv):
         self.found_goal = bool(state.get("found_goal", False))
 
 
+class AntReachBatchedEnv(BatchedEnv):
+    """`BatchedEnv` over `AntReachEnv`s that steps their MuJoCo data directly.
+
+    Per env and step it does what `AntReachEnv.step` does through `AntEnv.do_simulation`: set
+    the control, run the `FRAME_SKIP` `mj_step`s and `mj_rnePostConstraint` (the observation's
+    contact forces), then computes the distances, the sticky success, flips, rewards and the
+    observations for the whole batch in numpy, with the env's operations in the env's order (the
+    control cost's dot product stays per env: BLAS may sum it in another order than numpy).
+    Resets, states and rendering stay the envs' own; each env's options (`ctrl_cost`,
+    `flip_termination`, `flip_penalty`, `end_on_success`) are its own. Results are bit for bit
+    those of `BatchedEnv` (tested over whole episodes).
+    """
+
+    def __init__(self, envs: list[TaskEnv]):
+        super().__init__(envs)
+        self.ant_envs: list[AntReachEnv] = [env.unwrapped for env in envs]
+        if not all(isinstance(env, AntReachEnv) for env in self.ant_envs):
+            raise TypeError("AntReachBatchedEnv runs AntReachEnvs only")
+        self._dt = self.ant_envs[0].dt
+        if any(env.dt != self._dt for env in self.ant_envs):
+            raise ValueError("AntReachBatchedEnv needs envs with the same step length")
+        self._ctrl_cost = np.array([env.ctrl_cost for env in self.ant_envs])
+        self._flip_termination = np.array([env.flip_termination for env in self.ant_envs])
+        self._flip_penalty = np.array([env.flip_penalty for env in self.ant_envs])
+        self._end_on_success = np.array([env.end_on_success for env in self.ant_envs])
+        self._models = [env.model for env in self.ant_envs]
+        self._datas = [env.data for env in self.ant_envs]
+        # MjData's arrays never move: keep views of them instead of re-fetching every step.
+        self._ctrls = [data.ctrl for data in self._datas]
+        self._qposs = [data.qpos for data in self._datas]
+        self._qvels = [data.qvel for data in self._datas]
+        self._cfrcs = [data.cfrc_ext for data in self._datas]
+        model, n = self._models[0], self.num_envs
+        self._qpos = np.zeros((n, model.nq))
+        self._qvel = np.zeros((n, model.nv))
+        self._cfrc = np.zeros((n, model.nbody, 6))
+        self._xy_before = np.zeros((n, 2))
+        self._goal = np.zeros((n, 2))
+        self._found = np.zeros(n, dtype=bool)
+        self._action_sq = np.zeros(n)
+
+    def step(self, actions: np.ndarray) -> BatchStep:
+        space = self.single_action_space
+        actions = np.clip(np.asarray(actions, dtype=np.float64), space.low, space.high)
+        qpos, qvel, cfrc, goal = self._qpos, self._qvel, self._cfrc, self._goal
+        for i, (env, model, data) in enumerate(zip(self.ant_envs, self._models, self._datas, strict=True)):
+            goal[i] = env.goal
+            self._found[i] = env.found_goal
+            self._xy_before[i] = self._qposs[i][:2]
+            action = actions[i]
+            self._action_sq[i] = action @ action
+            self._ctrls[i][:] = action
+            mujoco.mj_step(model, data, nstep=FRAME_SKIP)
+            mujoco.mj_rnePostConstraint(model, data)
+            qpos[i] = self._qposs[i]
+            qvel[i] = self._qvels[i]
+            cfrc[i] = self._cfrcs[i]
+        before = np.hypot(goal[:, 0] - self._xy_before[:, 0], goal[:, 1] - self._xy_before[:, 1])
+        after = np.hypot(goal[:, 0] - qpos[:, 0], goal[:, 1] - qpos[:, 1])
+        first_success = ~self._found & (after < SUCCESS_DISTANCE)
+        found = self._found | first_success
+        x, y = qpos[:, 4], qpos[:, 5]  # the torso quaternion's x, y: `torso_up_z`
+        flipped = ~found & self._flip_termination & (1.0 - 2.0 * (x * x + y * y) < 0.0)
+        reward = (
+            (before - after) / self._dt
+            - self._ctrl_cost * self._action_sq
+            + SUCCESS_BONUS * first_success
+            - self._flip_penalty * flipped
+        )
+        terminated = (self._end_on_success & found) | flipped
+        obs64 = np.empty((self.num_envs, OBS_DIM))
+        obs64[:, 0:13] = qpos[:, 2:]
+        obs64[:, 13:27] = qvel
+        obs64[:, CONTACT_SLICE] = np.clip(cfrc[:, 1:], -1.0, 1.0).reshape(self.num_envs, -1)
+        obs64[:, GOAL_SLICE] = goal - qpos[:, :2]
+        obs = obs64.astype(self._obs.dtype)
+        final_obs = obs.copy()
+        for env, found_goal in zip(self.ant_envs, found.tolist(), strict=True):
+            env.found_goal = found_goal
+        truncated = self._end_episodes(obs, terminated)
+        return BatchStep(obs.copy(), reward.astype(np.float32), terminated, truncated, found, final_obs)
+
+
 ANT_REACH = register_task(
     TaskSpec(
         name="ant_reach",
@@ -245,5 +328,6 @@ ANT_REACH = register_task(
         },
         default_transitions=10000,
         dataset_card="ant_reach.md",
+        batched_env=AntReachBatchedEnv,
     )
 )
