@@ -184,3 +184,39 @@ def test_convert_cli_records_at_a_noise_level(tmp_path, capsys):
     first, _ = env.reset(seed=3)
     np.testing.assert_array_equal(obs[0], first)
     assert "--noise=2.0" in (root / "README.md").read_text()
+
+
+@pytest.mark.parametrize("name", sorted(ENVS))
+def test_lean_batched_env_matches_the_gymnasium_envs_bit_for_bit(name):
+    import json
+
+    from lerobot_drail.tasks.base import BatchedEnv
+    from lerobot_drail.tasks.fetch import FetchBatchedEnv
+
+    task, n = get_task(name), 4
+    lean = task.make_batched_env(n)
+    assert isinstance(lean, FetchBatchedEnv)
+    generic = BatchedEnv([task.build_env() for _ in range(n)])
+    # Noisy experts: many episodes end on success, others run to the horizon.
+    experts = [ENVS[name][1](action_noise=0.3, seed=i) for i in range(n)]
+    obs = lean.reset(seed=3)
+    assert np.array_equal(obs, generic.reset(seed=3))
+    for i, expert in enumerate(experts):
+        expert.reset(lean.envs[i], obs[i])
+    successes = truncations = 0
+    for step in range(400):
+        actions = np.stack([expert.act(o) for expert, o in zip(experts, obs, strict=True)])
+        a, b = lean.step(actions), generic.step(actions)
+        for field in ("obs", "reward", "terminated", "truncated", "success", "final_obs"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (step, field)
+        obs = a.obs
+        for i in np.flatnonzero(a.terminated | a.truncated):
+            experts[i].reset(lean.envs[i], obs[i])
+        successes += int(a.terminated.sum())
+        truncations += int(a.truncated.sum())
+        if step == 200:  # states cross over both ways and continue exactly
+            state_a, state_b = (json.loads(json.dumps(r.get_state())) for r in (lean, generic))
+            assert state_a == state_b
+            lean, generic = task.make_batched_env(n), BatchedEnv([task.build_env() for _ in range(n)])
+            assert np.array_equal(lean.set_state(state_b), generic.set_state(state_a))
+    assert successes > 5 and truncations > 5, (successes, truncations)

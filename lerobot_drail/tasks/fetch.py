@@ -17,11 +17,13 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium_robotics.envs.fetch.pick_and_place import MujocoFetchPickAndPlaceEnv
 from gymnasium_robotics.envs.fetch.push import MujocoFetchPushEnv
+from gymnasium_robotics.utils.rotations import mat2euler
 
-from lerobot_drail.tasks.base import TaskEnv, get_mujoco_state, set_mujoco_state
+from lerobot_drail.tasks.base import BatchedEnv, BatchStep, TaskEnv, get_mujoco_state, set_mujoco_state
 from lerobot_drail.tasks.registry import TaskSpec, register_task
 
 NOISE_LEVELS = (1.0, 1.25, 1.5, 1.75, 2.0)
@@ -192,6 +194,106 @@ class FetchPickEnv(FetchTaskEnv):
     _action_dim = 4
 
 
+class FetchBatchedEnv(BatchedEnv):
+    """`BatchedEnv` over `FetchPushEnv`s or `FetchPickEnv`s that steps their MuJoCo data directly.
+
+    Per env and step it does what gymnasium-robotics' Fetch `step` does to the simulation: the
+    finger controls (position actuators: joint position + command), the mocap re-centred on the
+    welded gripper body and moved by 5 cm x the displacement (its quaternion plus gymnasium-
+    robotics' fixed (1, 0, 1, 0)), the `n_substeps` `mj_step`s and, for Push, the blocked fingers
+    set back to 0 and `mj_forward`. The observation reads the same sites and joints; the velocity
+    Jacobians and per-joint name look-ups of gymnasium-robotics' observation (which the 16-D
+    observation drops) are skipped. Euler angles (gymnasium-robotics' `mat2euler`) and goal
+    distances are computed for the whole batch (the distance's dot product per env, as
+    `np.linalg.norm` does). Resets, states and rendering stay the envs' own. Results are bit for
+    bit those of `BatchedEnv` (tested over whole episodes).
+    """
+
+    def __init__(self, envs: list[TaskEnv]):
+        super().__init__(envs)
+        self.fetch_envs: list[FetchTaskEnv] = [env.unwrapped for env in envs]
+        first = self.fetch_envs[0]
+        if not isinstance(first, FetchTaskEnv) or any(type(e) is not type(first) for e in self.fetch_envs):
+            raise TypeError("FetchBatchedEnv runs FetchTaskEnvs of one kind only")
+        sim = first.fetch
+        model = sim.model
+        self._block_gripper = sim.block_gripper
+        self._n_substeps = sim.n_substeps
+        self._grip_site, self._object_site = model.site("robot0:grip").id, model.site("object0").id
+        robot_joints = [n for n in sim._model_names.joint_names if n.startswith("robot")]
+        # gymnasium-robotics' gripper state: the last two robot joints' positions.
+        self._finger_adr = [int(model.joint(n).qposadr[0]) for n in robot_joints[-2:]]
+        blocked = ("robot0:l_gripper_finger_joint", "robot0:r_gripper_finger_joint")
+        self._blocked_adr = [int(model.joint(n).qposadr[0]) for n in blocked]
+        # ctrl_set_action: a position actuator's target is its joint's position plus the command.
+        self._ctrl_adr = [
+            int(model.jnt_qposadr[model.actuator_trnid[i, 0]]) if model.actuator_biastype[i] != 0 else -1
+            for i in range(model.nu)
+        ]
+        # reset_mocap2body_xpos: (mocap, welded body) of each weld.
+        self._welds = []
+        for eq_type, obj1, obj2 in zip(model.eq_type, model.eq_obj1id, model.eq_obj2id, strict=True):
+            if eq_type == mujoco.mjtEq.mjEQ_WELD:
+                mocap = model.body_mocapid[obj1]
+                self._welds.append(
+                    (int(mocap), int(obj2)) if mocap != -1 else (int(model.body_mocapid[obj2]), int(obj1))
+                )
+        self._models = [env.fetch.model for env in self.fetch_envs]
+        self._datas = [env.fetch.data for env in self.fetch_envs]
+        n = self.num_envs
+        self._grip = np.zeros((n, 3))
+        self._object = np.zeros((n, 3))
+        self._object_xmat = np.zeros((n, 9))
+        self._fingers = np.zeros((n, 2))
+        self._goal = np.zeros((n, 3))
+        self._sq_dist = np.zeros(n)
+
+    def step(self, actions: np.ndarray) -> BatchStep:
+        space = self.single_action_space
+        actions = np.clip(np.asarray(actions, dtype=np.float64), space.low, space.high)
+        pos_deltas = actions[:, :3] * 0.05  # gymnasium-robotics' 5 cm per unit of displacement
+        grippers = np.zeros(self.num_envs) if self._block_gripper or actions.shape[1] < 4 else actions[:, 3]
+        rot = np.array([1.0, 0.0, 1.0, 0.0])
+        grip, obj, xmat, fingers, goal = (
+            self._grip,
+            self._object,
+            self._object_xmat,
+            self._fingers,
+            self._goal,
+        )
+        for i, (env, model, data) in enumerate(zip(self.fetch_envs, self._models, self._datas, strict=True)):
+            qpos = data.qpos
+            for j, adr in enumerate(self._ctrl_adr):
+                data.ctrl[j] = grippers[i] if adr < 0 else qpos[adr] + grippers[i]
+            for mocap, body in self._welds:
+                data.mocap_pos[mocap] = data.xpos[body] + pos_deltas[i]
+                data.mocap_quat[mocap] = data.xquat[body] + rot
+            mujoco.mj_step(model, data, nstep=self._n_substeps)
+            if self._block_gripper:
+                qpos[self._blocked_adr] = 0.0
+                mujoco.mj_forward(model, data)
+            site_xpos = data.site_xpos
+            grip[i] = site_xpos[self._grip_site]
+            obj[i] = site_xpos[self._object_site]
+            xmat[i] = data.site_xmat[self._object_site]
+            fingers[i] = qpos[self._finger_adr]
+            goal[i] = env.fetch.goal
+        diff = obj - goal
+        for i in range(self.num_envs):
+            self._sq_dist[i] = diff[i].dot(diff[i])
+        success = np.sqrt(self._sq_dist) < SUCCESS_DISTANCE
+        rot_xy = mat2euler(xmat.reshape(-1, 3, 3))[:, :2]
+        obs64 = np.concatenate([grip, obj, obj - grip, fingers, rot_xy, goal], axis=1)
+        obs = obs64.astype(self._obs.dtype)
+        final_obs = obs.copy()
+        for env, row in zip(self.fetch_envs, obs64, strict=True):
+            env._last_obs = row.copy()
+        truncated = self._end_episodes(obs, success.copy())
+        return BatchStep(
+            obs.copy(), success.astype(np.float32), success.copy(), truncated, success, final_obs
+        )
+
+
 class _FetchExpert:
     """Proportional controller on phases: action = gain * (target - gripper), clipped to [-1, 1].
 
@@ -302,6 +404,7 @@ def _spec(name: str, env_cls: type[FetchTaskEnv], expert: type, episodes: int, c
         train_options={"noise": 1.5},
         default_episodes=episodes,
         dataset_card=card,
+        batched_env=FetchBatchedEnv,
     )
 
 
