@@ -288,7 +288,10 @@ class MazeBatchedEnv(BatchedEnv):
             state[i, :2] = data.qpos
             state[i, 2:4] = data.qvel
             state[i, 4:] = self.maze_envs[i].maze_env.goal
-        success = np.linalg.norm(state[:, :2] - state[:, 4:], axis=1) <= SUCCESS_DISTANCE
+        # The env's distance is `np.linalg.norm` of one vector, the square root of a BLAS dot
+        # product; numpy's row-wise norm sums the squares in another order (last-bit differences).
+        diff = state[:, :2] - state[:, 4:]
+        success = np.sqrt([d.dot(d) for d in diff]) <= SUCCESS_DISTANCE
         obs = state.astype(self._obs.dtype)
         final_obs = obs.copy()
         terminated = np.zeros(self.num_envs, dtype=bool)
