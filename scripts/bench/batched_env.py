@@ -66,6 +66,8 @@ SIMS = {
     "ant_reach": Sim(lambda env: (env.model, env.data), 10, True, 100),
     "fetch_push": Sim(_fetch, 20, False, 60, control=set_fetch_mocap),
     "fetch_pick": Sim(_fetch, 20, False, 60, control=set_fetch_mocap),
+    # No lean runner (its env already steps MuJoCo itself); the floor for scripts/bench/throughput.py.
+    "hand_rotate": Sim(lambda env: (env.hand.model, env.hand.data), 20, False, 60),
 }
 
 

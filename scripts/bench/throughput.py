@@ -1,141 +1,243 @@
-"""Throughput benchmark: training env steps/s (an adversarial method + PPO, or PPO on the env
-reward for a config with `reward_model: null`) against the raw step rate of the same batched env
-with random actions, measured in the same run (interleaved rounds, medians), plus gymnasium's
-SyncVectorEnv over the same envs for reference.
+"""Training throughput for every task in one run: the bare simulator, the batched env the trainer
+steps, and training (an adversarial method + PPO, or PPO on the env reward for a config with
+`reward_model: null`), with the per-phase split of an iteration.
 
-    python scripts/bench/throughput.py --task maze --config configs/maze/drail.yaml --rounds 3 \
-        --out results/throughput_maze
-    python scripts/bench/throughput.py --task walker --config configs/walker/expert_ppo.yaml \
-        --rounds 3 --iterations 4 --out results/throughput_walker_ppo -- --compile=true
+For each task, rounds interleave three wall-clock measurements on the same process and thread
+settings as `lerobot-drail-train` (`torch_threads` of the config):
+- bare simulator: `mj_step` of the task's substeps (+ `mj_rnePostConstraint` where the
+  observation reads contact forces) with the controls set, for the same number of envs, no
+  observation and no resets (MuJoCo tasks only; `scripts/bench/batched_env.py` defines them);
+- env: the task's batched env (`TaskSpec.make_batched_env`, the trainer's runner) with uniformly
+  random actions, resets included;
+- training: `OnlineLoop.iteration()` of the task's config (rollout, discriminator, relabel, PPO).
+Medians over the rounds. Each task's expert dataset is `<data_dir>/<task>_expert` when
+`--data_dir` is given (record it with `lerobot-drail-convert --task=<task> --root=...`), else the
+config's default dataset.
+
+    python scripts/bench/throughput.py --task all --data_dir outputs/datasets --out results/throughput
+    python scripts/bench/throughput.py --task maze --rounds 5 --iterations 8 --out results/throughput_maze
+    python scripts/bench/throughput.py --task walker --config configs/walker/expert_ppo.yaml \\
+        --out results/throughput_walker_ppo -- --compile=true
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import platform
 import statistics
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import draccus
-import gymnasium as gym
+import mujoco
 import numpy as np
 import torch
+from batched_env import SIMS, cpu_model
 
 import lerobot_drail  # noqa: F401
 from lerobot_drail.configs import TrainConfig
-from lerobot_drail.tasks import get_task
+from lerobot_drail.tasks import TaskSpec, get_task, task_names
 from lerobot_drail.training.online import OnlineLoop
 
+PHASES = ("rollout", "discriminator", "relabel", "ppo")
+# Iterations per training measurement, and per-task overrides that keep a round short. CarRacing's
+# U-Net makes one iteration of its config take minutes on 2 cores: a smaller rollout is timed
+# (the rates are per env step; the table says so).
+ITERATIONS = {"ant_reach": 1, "car_racing": 1}
+TASK_OVERRIDES = {"car_racing": ["--ppo.n_envs=8", "--ppo.n_steps=32", "--ppo.n_minibatches=2"]}
 
-def raw_rate(envs, steps: int, rng: np.random.Generator) -> float:
+
+def env_rate(envs: Any, steps: int, rng: np.random.Generator) -> float:
+    """Env steps/s of a batched env under uniformly random actions."""
     space = envs.single_action_space
-    actions = rng.uniform(space.low, space.high, size=(steps, envs.num_envs, space.shape[0])).astype(
-        np.float32
-    )
+    actions = rng.uniform(space.low, space.high, (steps, envs.num_envs, space.shape[0])).astype(np.float32)
     start = time.perf_counter()
-    for a in actions:
-        envs.step(a)
+    for batch in actions:
+        envs.step(batch)
     return steps * envs.num_envs / (time.perf_counter() - start)
+
+
+def bare_rate(task: TaskSpec, n_envs: int, steps: int, rng: np.random.Generator) -> float | None:
+    """Env steps/s of the bare MuJoCo step loop over `n_envs` freshly reset envs (None off MuJoCo)."""
+    sim = SIMS.get(task.name)
+    if sim is None:
+        return None
+    pairs = []
+    for i in range(n_envs):
+        env = task.build_env()
+        env.reset(seed=i)
+        pairs.append(sim.model_data(env))
+    actions = rng.uniform(-1, 1, (steps, n_envs, task.action_dim))
+    start = time.perf_counter()
+    for batch in actions:
+        for (model, data), action in zip(pairs, batch, strict=True):
+            sim.control(model, data, action)
+            mujoco.mj_step(model, data, nstep=sim.substeps)
+            if sim.rne:
+                mujoco.mj_rnePostConstraint(model, data)
+    return steps * n_envs / (time.perf_counter() - start)
+
+
+def bench_task(name: str, args: argparse.Namespace) -> dict[str, Any]:
+    task = get_task(name)
+    config = args.config or f"configs/{name}/{args.method}.yaml"
+    overrides = [f"--task={name}", *TASK_OVERRIDES.get(name, []), *args.overrides]
+    if args.data_dir is not None:
+        root = Path(args.data_dir) / f"{name}_expert"
+        overrides += [f"--dataset.root={root}", f"--dataset.repo_id=lerobot_drail/{name}_expert"]
+    cfg = draccus.parse(TrainConfig, config_path=config, args=overrides)
+    cfg.resolve_paths()
+    cfg.seed = 0
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(0)
+    hp = cfg.ppo
+    iterations = args.iterations or ITERATIONS.get(name, 4)
+    rng = np.random.default_rng(0)
+    loop = OnlineLoop(cfg, task)
+    envs = task.make_batched_env(hp.n_envs, **cfg.env_options)
+    envs.reset(seed=1)
+    env_steps = max(hp.n_steps, 2048 // hp.n_envs)
+
+    def train_round() -> dict[str, float]:
+        phases = dict.fromkeys(PHASES, 0.0)
+        start = time.perf_counter()
+        for _ in range(iterations):
+            record = loop.iteration()
+            for k in PHASES:
+                phases[k] += record[f"time_{k}_s"] / iterations
+        return {
+            "training_steps_per_s": iterations * hp.n_envs * hp.n_steps / (time.perf_counter() - start),
+            **phases,
+        }
+
+    loop.iteration()  # warm-up: first-call allocations, compilation where enabled
+    rounds = []
+    for r in range(args.rounds):
+        row = {"env_steps_per_s": env_rate(envs, env_steps, rng)}
+        row["bare_steps_per_s"] = bare_rate(task, hp.n_envs, env_steps, rng)
+        row |= train_round()
+        rounds.append(row)
+        print(
+            f"{name} round {r}: bare {row['bare_steps_per_s'] or float('nan'):.0f}/s, env "
+            f"{row['env_steps_per_s']:.0f}/s, training {row['training_steps_per_s']:.0f}/s",
+            flush=True,
+        )
+    loop.close()
+    envs.close()
+    med = {k: (None if rounds[0][k] is None else statistics.median(r[k] for r in rounds)) for k in rounds[0]}
+    return {
+        "task": name,
+        "method": cfg.method,
+        "config": config,
+        "overrides": overrides[1:],
+        "n_envs": hp.n_envs,
+        "n_steps": hp.n_steps,
+        "iterations_per_round": iterations,
+        "torch_threads": cfg.torch_threads,
+        "rounds": rounds,
+        "median": med,
+        "training_vs_env": med["training_steps_per_s"] / med["env_steps_per_s"],
+        "training_vs_bare": None
+        if med["bare_steps_per_s"] is None
+        else med["training_steps_per_s"] / med["bare_steps_per_s"],
+    }
+
+
+def _rate(value: float | None) -> str:
+    return "-" if value is None else f"{value:,.0f}"
+
+
+def _ratio(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def write_report(results: list[dict[str, Any]], args: argparse.Namespace, out: Path) -> list[str]:
+    load = os.getloadavg()
+    command = "python " + " ".join(sys.argv)
+    machine = (
+        f"{cpu_model()} ({platform.machine()}), {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"torch {torch.__version__}, MuJoCo {mujoco.__version__}; 1-minute load average {load[0]:.2f} at the end"
+    )
+    lines = [
+        "# Training throughput per task",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Machine: {machine}. Wall-clock env steps/s, medians over {args.rounds} interleaved rounds. Bare: "
+        "`mj_step` of the task's substeps (+ `mj_rnePostConstraint` where contact forces are observed) "
+        "over the same number of envs, controls set, no observation, no resets; env: the trainer's batched "
+        "env with random actions, resets included; training: whole iterations of the config "
+        "(rollout + discriminator + relabel + PPO).",
+        "",
+        "| task | method | envs x steps | bare sim | env | training | training / env | training / bare |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for res in results:
+        med = res["median"]
+        lines.append(
+            f"| {res['task']} | {res['method']} | {res['n_envs']} x {res['n_steps']} | "
+            f"{_rate(med['bare_steps_per_s'])} | {_rate(med['env_steps_per_s'])} | "
+            f"{_rate(med['training_steps_per_s'])} | {_ratio(res['training_vs_env'])} | "
+            f"{_ratio(res['training_vs_bare'])} |"
+        )
+    lines += [
+        "",
+        "Seconds per iteration, by phase (share of the iteration):",
+        "",
+        "| task | " + " | ".join(PHASES) + " |",
+        "|---|" + "---:|" * len(PHASES),
+    ]
+    for res in results:
+        med = res["median"]
+        total = sum(med[k] for k in PHASES)
+        lines.append(
+            f"| {res['task']} | " + " | ".join(f"{med[k]:.3f} ({med[k] / total:.0%})" for k in PHASES) + " |"
+        )
+    notes = [
+        f"- {res['task']}: {' '.join(res['overrides'])}; {res['iterations_per_round']} iteration(s) per round, "
+        f"{res['torch_threads']} torch thread(s)"
+        for res in results
+    ]
+    lines += ["", "Settings per task (config overrides of the measurement):", "", *notes]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    out.with_suffix(".json").write_text(
+        json.dumps({"command": command, "machine": machine, "load_average": load, "tasks": results}, indent=2)
+        + "\n"
+    )
+    return lines
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--task", default="maze")
-    ap.add_argument("--config", default="configs/maze/drail.yaml")
+    ap.add_argument("--task", default="all", help="a task name, several separated by commas, or 'all'")
+    ap.add_argument("--method", default="drail", help="config configs/<task>/<method>.yaml")
+    ap.add_argument("--config", default=None, help="one config for a single task (instead of --method)")
+    ap.add_argument("--data_dir", default=None, help="datasets as <data_dir>/<task>_expert")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--iterations", type=int, default=8, help="training iterations per round")
-    ap.add_argument("--out", default="results/throughput_maze")
-    ap.add_argument("overrides", nargs="*", help="lerobot-drail-train overrides, e.g. --dataset.root=...")
-    args = ap.parse_args()
-    torch.set_num_threads(1)
-    torch.manual_seed(0)
-    cfg = draccus.parse(TrainConfig, config_path=args.config, args=[f"--task={args.task}", *args.overrides])
-    cfg.resolve_paths()
-    task = get_task(cfg.task)
-    hp = cfg.ppo
-    rng = np.random.default_rng(0)
-
-    cfg.seed = 0
-    loop = OnlineLoop(cfg, task)
-    raw_envs = task.make_batched_env(hp.n_envs)
-    raw_envs.reset(seed=1)
-    sync = gym.vector.SyncVectorEnv(
-        [task.build_env for _ in range(hp.n_envs)],
-        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+    ap.add_argument(
+        "--iterations", type=int, default=None, help="training iterations per round (per-task default)"
     )
-    sync.reset(seed=2)
-
-    def train_round(n: int) -> dict[str, float]:
-        phases = {"rollout": 0.0, "discriminator": 0.0, "relabel": 0.0, "ppo": 0.0}
-        start = time.perf_counter()
-        for _ in range(n):
-            record = loop.iteration()
-            for k in phases:
-                phases[k] += record[f"time_{k}_s"] / n
-        phases["steps_per_s"] = n * hp.n_envs * hp.n_steps / (time.perf_counter() - start)
-        return phases
-
-    train_round(1)  # warm-up
-    raw_rate(raw_envs, 32, rng)
-    rounds = []
-    for r in range(args.rounds):
-        raw = raw_rate(raw_envs, 4 * hp.n_steps, rng)
-        sync_rate = raw_rate(sync, 2 * hp.n_steps, rng)
-        tr = train_round(args.iterations)
-        rounds.append({"raw_steps_per_s": raw, "sync_vector_env_steps_per_s": sync_rate, **tr})
-        print(
-            f"round {r}: raw {raw:.0f}/s, SyncVectorEnv {sync_rate:.0f}/s, training {tr['steps_per_s']:.0f}/s "
-            f"(ratio {tr['steps_per_s'] / raw:.3f})",
-            flush=True,
-        )
-    med = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
-    ratios = [r["steps_per_s"] / r["raw_steps_per_s"] for r in rounds]
-    result = {
-        "command": "python " + " ".join(sys.argv),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, 1 thread",
-        "task": task.name,
-        "method": cfg.method,
-        "n_envs": hp.n_envs,
-        "n_steps": hp.n_steps,
-        "rounds": rounds,
-        "median": med,
-        "ratio_median": statistics.median(ratios),
-        "load_average": os.getloadavg(),
-    }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(result, indent=2))
-    per_iter = sum(med[k] for k in ("rollout", "discriminator", "relabel", "ppo"))
-    lines = [
-        f"# Training throughput: {cfg.method} + PPO on {task.name}"
-        + (" (compiled PPO loss)" if cfg.compile else ""),
-        "",
-        f"Command: `{result['command']}`",
-        "",
-        f"Machine: {result['machine']}; load average at the end "
-        f"{result['load_average'][0]:.2f}. Medians over {args.rounds} interleaved rounds "
-        f"({args.iterations} iterations of {hp.n_envs} envs x {hp.n_steps} steps each).",
-        "",
-        "| measure | env steps/s |",
-        "|---|---:|",
-        f"| raw batched env, random actions ({hp.n_envs} envs) | {med['raw_steps_per_s']:.0f} |",
-        f"| gymnasium SyncVectorEnv, same envs (reference) | {med['sync_vector_env_steps_per_s']:.0f} |",
-        f"| training (rollout + discriminator + relabel + PPO) | {med['steps_per_s']:.0f} |",
-        f"| **ratio training / raw** | **{result['ratio_median']:.3f}** |",
-        "",
-        "| phase of one iteration | seconds | share |",
-        "|---|---:|---:|",
-        *[
-            f"| {k} | {med[k]:.3f} | {med[k] / per_iter:.0%} |"
-            for k in ("rollout", "discriminator", "relabel", "ppo")
-        ],
-    ]
-    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    ap.add_argument("--out", type=Path, default=Path("results/throughput"))
+    ap.add_argument("overrides", nargs="*", help="lerobot-drail-train overrides for every task, after --")
+    args = ap.parse_args()
+    # The configs' paper budgets are not whole iterations; the budget plays no part here.
+    logging.getLogger("lerobot_drail.training.online").setLevel(logging.ERROR)
+    names = task_names() if args.task == "all" else args.task.split(",")
+    unknown = [n for n in names if n not in task_names()]
+    if unknown:
+        ap.error(f"unknown task(s) {', '.join(unknown)}; known: {', '.join(task_names())}")
+    if args.config is not None and len(names) != 1:
+        ap.error("--config needs a single --task")
+    if args.rounds <= 0:
+        ap.error("--rounds must be positive")
+    results = [bench_task(name, args) for name in names]
+    print("\n".join(write_report(results, args, args.out)))
 
 
 if __name__ == "__main__":
