@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -93,6 +94,82 @@ class RunningMeanStd(nn.Module):
         return x / torch.sqrt(self.var + eps).to(x.dtype)
 
 
+class HostMeanStd:
+    """A numpy mirror of a `RunningMeanStd` for a loop that updates it and normalises with it
+    on every step (the rollout), where torch's per-op overhead on these small arrays costs more
+    than the arithmetic; `write_back` stores the moments in the module's buffers.
+
+    Bit for bit the module's results: the batch moments are still torch's reductions (numpy
+    sums in another order), and the merge and `normalize` repeat the module's element-wise
+    operations one for one (IEEE operations, rounded the same in numpy and torch), including
+    torch's `n / total` = `reciprocal(total) * n`."""
+
+    def __init__(self, normalizer: RunningMeanStd, eps: float = 1e-8):
+        self.normalizer = normalizer
+        self.mean = normalizer.mean.detach().cpu().numpy().copy()
+        self.var = normalizer.var.detach().cpu().numpy().copy()
+        self.count = float(normalizer.count)
+        self.clip, self.frozen, self.eps = normalizer.clip, normalizer.frozen, eps
+        self._refresh()
+
+    def _refresh(self) -> None:
+        self._mean32 = self.mean.astype(np.float32)
+        self._std32 = np.sqrt(self.var + self.eps).astype(np.float32)
+
+    def update(self, batch: np.ndarray) -> None:
+        """`RunningMeanStd.update` on a numpy batch (leading dims are samples)."""
+        if self.frozen:
+            return
+        x = torch.from_numpy(batch.reshape(-1, *self.mean.shape).astype(np.float64))
+        n = x.shape[0]
+        if n == 0:
+            return
+        batch_mean = x.mean(0).numpy()
+        batch_var = x.var(0, unbiased=False).numpy()
+        delta = batch_mean - self.mean
+        total = self.count + n
+        self.mean = self.mean + delta * ((1.0 / total) * n)
+        m2 = self.var * self.count + batch_var * n + np.square(delta) * (self.count * n / total)
+        self.var = m2 / total
+        self.count = total
+        self._refresh()
+
+    def normalize(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """`RunningMeanStd.normalize` of float32 `x`, into `out` when given."""
+        if x.dtype != np.float32:
+            raise TypeError(f"HostMeanStd normalises float32 observations, got {x.dtype}")
+        out = np.subtract(x, self._mean32, out=out)
+        np.divide(out, self._std32, out=out)
+        if self.clip is not None:
+            np.clip(out, -self.clip, self.clip, out=out)
+        return out
+
+    @torch.no_grad()
+    def write_back(self) -> None:
+        """Store the moments in the module's buffers."""
+        rms = self.normalizer
+        rms.mean.copy_(torch.from_numpy(self.mean))
+        rms.var.copy_(torch.from_numpy(self.var))
+        rms.count.fill_(self.count)
+
+
+class HostIdentity:
+    """The `HostMeanStd` of an `IdentityNormalizer`: `normalize` returns (or copies into `out`)
+    its input unchanged."""
+
+    def update(self, batch: np.ndarray) -> None:
+        pass
+
+    def normalize(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        if out is None:
+            return x
+        np.copyto(out, x)
+        return out
+
+    def write_back(self) -> None:
+        pass
+
+
 class IdentityNormalizer(nn.Module):
     """The observation "normaliser" of pixel tasks: frames are not running-normalised (the
     image models scale uint8 frames to [0, 1] themselves), so `normalize` returns its input
@@ -118,3 +195,12 @@ def make_obs_normalizer(
     if len(shape) == 3:
         return IdentityNormalizer()
     return RunningMeanStd(shape[0], clip=clip)
+
+
+def host_normalizer(normalizer: RunningMeanStd | IdentityNormalizer) -> HostMeanStd | HostIdentity:
+    """The numpy mirror of an observation normaliser (see `HostMeanStd`)."""
+    if isinstance(normalizer, IdentityNormalizer):
+        return HostIdentity()
+    if isinstance(normalizer, RunningMeanStd):
+        return HostMeanStd(normalizer)
+    raise TypeError(f"no numpy mirror for a {type(normalizer).__name__}")

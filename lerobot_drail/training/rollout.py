@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from lerobot_drail.nn import host_normalizer
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.tasks.base import BatchedEnv
 
@@ -127,6 +128,12 @@ class RolloutCollector:
     """Steps the policy in the batched env for `n_steps`, one batched forward per step.
 
     The policy's running observation normaliser is updated with every observation it acts on.
+    The step's small-array work (normaliser update, normalisation, action clipping, buffer
+    writes) runs in numpy on views of the rollout buffer, and the policy through a
+    `RolloutSampler`: the same operations as `normalizer.update` / `normalize` and
+    `policy.sample_normalized`, with a fraction of torch's per-op overhead, so the rollouts
+    and the normaliser's moments are bit for bit theirs. The moments are written back to the
+    normaliser's buffers once, at the end of `collect`.
     """
 
     def __init__(self, envs: BatchedEnv, policy: PPOPolicy, n_steps: int, seed: int):
@@ -135,43 +142,54 @@ class RolloutCollector:
         obs_space = envs.single_observation_space
         action_dim = envs.single_action_space.shape[0]
         # Pixel observations (uint8) are kept as uint8; vector observations are float32.
+        if obs_space.dtype not in (np.uint8, np.float32):
+            raise TypeError(f"observations must be float32 vectors or uint8 frames, got {obs_space.dtype}")
         obs_dtype = torch.uint8 if obs_space.dtype == np.uint8 else torch.float32
         self.rollout = Rollout.allocate(n_steps, envs.num_envs, obs_space.shape, action_dim, obs_dtype)
-        self.action_low = torch.as_tensor(envs.single_action_space.low, dtype=torch.float32)
-        self.action_high = torch.as_tensor(envs.single_action_space.high, dtype=torch.float32)
-        self.obs = torch.from_numpy(envs.reset(seed=seed))
+        self.action_low = np.asarray(envs.single_action_space.low, dtype=np.float32)
+        self.action_high = np.asarray(envs.single_action_space.high, dtype=np.float32)
+        self.obs: np.ndarray = envs.reset(seed=seed)
         self.episodes = EpisodeStats(envs.num_envs)
+        ro = self.rollout
+        # Per-step views of the buffer: torch rows for the policy, numpy rows for the rest.
+        self._rows = {name: getattr(ro, name).unbind(0) for name in ("obs", "actions", "log_probs", "values")}
+        self._np = {
+            name: getattr(ro, name).numpy()
+            for name in ("obs", "actions", "env_actions", "values", "env_rewards", "done", "bootstrap")
+        }
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def collect(self) -> Rollout:
-        ro, policy, normalizer = self.rollout, self.policy, self.policy.obs_normalizer
+        ro, envs = self.rollout, self.envs
+        normalizer = host_normalizer(self.policy.obs_normalizer)
+        sampler = self.policy.sampler()
+        host, rows = self._np, self._rows
+        host["bootstrap"].fill(0.0)
+        obs = self.obs
         for step in range(ro.n_steps):
-            normalizer.update(self.obs)
-            obs_n = normalizer.normalize(self.obs)
-            action, log_prob, value = policy.sample_normalized(obs_n)
-            env_action = torch.maximum(torch.minimum(action, self.action_high), self.action_low)
-            result = self.envs.step(env_action.numpy())
+            normalizer.update(obs)
+            normalizer.normalize(obs, out=host["obs"][step])
+            value = sampler.sample(rows["obs"][step], rows["actions"][step], rows["log_probs"][step])[2]
+            rows["values"][step].copy_(value)
+            env_action = np.minimum(host["actions"][step], self.action_high, out=host["env_actions"][step])
+            np.maximum(env_action, self.action_low, out=env_action)
+            result = envs.step(env_action)
             finished = result.terminated | result.truncated
-            ro.obs[step] = obs_n
-            ro.actions[step] = action
-            ro.env_actions[step] = env_action
-            ro.log_probs[step] = log_prob
-            ro.values[step] = value
-            ro.env_rewards[step] = torch.from_numpy(result.reward)
-            ro.done[step] = torch.from_numpy(finished)
-            ro.bootstrap[step] = 0.0
+            host["env_rewards"][step] = result.reward
+            host["done"][step] = finished
             if result.truncated.any():
-                idx = torch.from_numpy(np.flatnonzero(result.truncated))
-                final_obs = normalizer.normalize(torch.from_numpy(result.final_obs[idx.numpy()]))
-                ro.bootstrap[step, idx] = policy.forward_normalized(final_obs)[1]
+                idx = np.flatnonzero(result.truncated)
+                final_obs = torch.from_numpy(normalizer.normalize(result.final_obs[idx]))
+                host["bootstrap"][step, idx] = sampler.value(final_obs).numpy()
             self.episodes.update(result.reward, result.success, finished)
-            self.obs = torch.from_numpy(result.obs)
-        ro.last_value = policy.forward_normalized(normalizer.normalize(self.obs))[1]
+            obs = self.obs = result.obs
+        ro.last_value.copy_(sampler.value(torch.from_numpy(normalizer.normalize(obs))))
+        normalizer.write_back()
         return ro
 
     def state_dict(self) -> dict[str, Any]:
         return {"envs": self.envs.get_state(), "episodes": self.episodes.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.obs = torch.from_numpy(self.envs.set_state(state["envs"]))
+        self.obs = self.envs.set_state(state["envs"])
         self.episodes.load_state_dict(state["episodes"])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import nn
@@ -41,6 +42,57 @@ class TwinMLP(nn.Module):
         for w, b in zip(self.weights, self.biases, strict=True):
             h = self.act(torch.baddbmm(b, h, w))
         return h[0], h[1]
+
+
+_FUNCTIONAL_ACTIVATIONS = {nn.Tanh: torch.tanh, nn.ReLU: torch.relu}
+
+
+class RolloutSampler:
+    """`PPOPolicy.sample_normalized` and the values of `forward_normalized` for a loop that calls
+    them many times with unchanged weights (the rollout), without the modules' per-call
+    overhead: the same operations in the same order on the same parameter tensors, so bit for
+    bit the same actions, log-probs and values, and the same draws from torch's generator.
+    exp(+-log_std) are computed once, when it is built: build a new one after the weights change.
+    No gradients (call it under `torch.no_grad` or `torch.inference_mode`)."""
+
+    def __init__(self, policy: PPOPolicy):
+        trunks = policy.trunks
+        self.encoder = policy.encoder
+        self.layers = list(zip(trunks.weights, trunks.biases, strict=True))
+        self.act = _FUNCTIONAL_ACTIVATIONS[type(trunks.act)]
+        self.action_weight, self.action_bias = policy.action_head.weight, policy.action_head.bias
+        self.value_weight, self.value_bias = policy.value_head.weight, policy.value_head.bias
+        self.log_std = policy.log_std.detach()
+        self.std = torch.exp(self.log_std)
+        self.inv_std = torch.exp(-self.log_std)
+
+    def _trunks(self, obs_n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.encoder is not None:
+            obs_n = self.encoder(obs_n)
+        h = obs_n.unsqueeze(0).expand(2, *obs_n.shape)
+        for w, b in self.layers:
+            h = self.act(torch.baddbmm(b, h, w))
+        return h.unbind(0)
+
+    def value(self, obs_n: torch.Tensor) -> torch.Tensor:
+        """V(obs_n), shape (B,)."""
+        return F.linear(self._trunks(obs_n)[1], self.value_weight, self.value_bias).squeeze(-1)
+
+    def sample(
+        self,
+        obs_n: torch.Tensor,
+        action_out: torch.Tensor | None = None,
+        log_prob_out: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(action, log-prob, value) as `sample_normalized`; the action and log-prob are written
+        into `action_out` / `log_prob_out` (contiguous) when given."""
+        actor_h, critic_h = self._trunks(obs_n)
+        mean = F.linear(actor_h, self.action_weight, self.action_bias)
+        value = F.linear(critic_h, self.value_weight, self.value_bias).squeeze(-1)
+        action = torch.add(mean, torch.randn_like(mean).mul_(self.std), out=action_out)
+        z = torch.sub(action, mean).mul_(self.inv_std)
+        terms = z.square_().mul_(-0.5).sub_(self.log_std).sub_(LOG_SQRT_2PI)
+        return action, torch.sum(terms, -1, out=log_prob_out), value
 
 
 class PPOPolicy(PreTrainedPolicy):
@@ -101,6 +153,10 @@ class PPOPolicy(PreTrainedPolicy):
         mean, value = self.forward_normalized(obs_n)
         action = mean + torch.randn_like(mean) * torch.exp(self.log_std)
         return action, self.log_prob(mean, action), value
+
+    def sampler(self) -> RolloutSampler:
+        """A `RolloutSampler` of the current weights (build a new one after they change)."""
+        return RolloutSampler(self)
 
     # --- LeRobot policy API (raw observations) ---------------------------------------------
     def get_optim_params(self):

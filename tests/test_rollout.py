@@ -1,0 +1,287 @@
+"""The rollout collector: bit for bit the per-step torch algorithm it replaced, and exact resume."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.utils.constants import ACTION
+
+from lerobot_drail.features import observation_features
+from lerobot_drail.nn import HostMeanStd, RunningMeanStd
+from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
+from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
+from lerobot_drail.tasks.base import BatchedEnv, TaskEnv
+from lerobot_drail.tasks.maze import MAZE
+from lerobot_drail.training.rollout import EpisodeStats, Rollout, RolloutCollector
+
+ROLLOUT_FIELDS = (
+    "obs",
+    "actions",
+    "env_actions",
+    "log_probs",
+    "values",
+    "rewards",
+    "env_rewards",
+    "done",
+    "bootstrap",
+    "last_value",
+)
+
+
+class ReferenceCollector:
+    """The collector as it was before its numpy fast path: one torch op per step and quantity
+    (`normalizer.update`, `normalize`, `policy.sample_normalized`, torch clipping). The
+    reference that `RolloutCollector` must reproduce bit for bit."""
+
+    def __init__(self, envs: BatchedEnv, policy: PPOPolicy, n_steps: int, seed: int):
+        self.envs, self.policy = envs, policy
+        obs_space = envs.single_observation_space
+        obs_dtype = torch.uint8 if obs_space.dtype == np.uint8 else torch.float32
+        action_dim = envs.single_action_space.shape[0]
+        self.rollout = Rollout.allocate(n_steps, envs.num_envs, obs_space.shape, action_dim, obs_dtype)
+        self.action_low = torch.as_tensor(envs.single_action_space.low, dtype=torch.float32)
+        self.action_high = torch.as_tensor(envs.single_action_space.high, dtype=torch.float32)
+        self.obs = torch.from_numpy(envs.reset(seed=seed))
+        self.episodes = EpisodeStats(envs.num_envs)
+
+    @torch.no_grad()
+    def collect(self) -> Rollout:
+        ro, policy, normalizer = self.rollout, self.policy, self.policy.obs_normalizer
+        for step in range(ro.n_steps):
+            normalizer.update(self.obs)
+            obs_n = normalizer.normalize(self.obs)
+            action, log_prob, value = policy.sample_normalized(obs_n)
+            env_action = torch.maximum(torch.minimum(action, self.action_high), self.action_low)
+            result = self.envs.step(env_action.numpy())
+            finished = result.terminated | result.truncated
+            ro.obs[step] = obs_n
+            ro.actions[step] = action
+            ro.env_actions[step] = env_action
+            ro.log_probs[step] = log_prob
+            ro.values[step] = value
+            ro.env_rewards[step] = torch.from_numpy(result.reward)
+            ro.done[step] = torch.from_numpy(finished)
+            ro.bootstrap[step] = 0.0
+            if result.truncated.any():
+                idx = torch.from_numpy(np.flatnonzero(result.truncated))
+                final_obs = normalizer.normalize(torch.from_numpy(result.final_obs[idx.numpy()]))
+                ro.bootstrap[step, idx] = policy.forward_normalized(final_obs)[1]
+            self.episodes.update(result.reward, result.success, finished)
+            self.obs = torch.from_numpy(result.obs)
+        ro.last_value = policy.forward_normalized(normalizer.normalize(self.obs))[1]
+        return ro
+
+
+class ScaleEnv(TaskEnv):
+    """Observations whose columns mix magnitudes from 1e-7 to 1e4 (so float64 sums round),
+    random terminations and a 9-step horizon (episode ends at many different steps), actions
+    wider than the action box (clipping)."""
+
+    def __init__(self) -> None:
+        super().__init__(horizon=9, task_description="scales")
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(5,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-0.5, 0.5, shape=(3,), dtype=np.float32)
+        self.x = np.zeros(5)
+
+    def _obs(self) -> np.ndarray:
+        scales = 10.0 ** self.np_random.uniform(-7, 4, size=5)
+        return self.x * scales + np.array([0.0, 3e3, -1e-5, 1.0, 0.0])
+
+    def _reset_sim(self, options):
+        self.x = self.np_random.standard_normal(5)
+        return self._obs()
+
+    def _step_sim(self, action):
+        self.x = self.x + np.resize(action, 5)
+        terminated = bool(self.np_random.uniform() < 0.08)
+        return self._obs(), float(self.x[0]), bool(self.x[1] > 0.5), terminated
+
+    def _sim_state(self) -> dict[str, Any]:
+        return {"x": self.x}
+
+    def _set_sim_state(self, state: dict[str, Any]) -> None:
+        self.x = np.asarray(state["x"], dtype=np.float64)
+
+
+class NoiseFrameEnv(TaskEnv):
+    """Random uint8 frames (2, 36, 36) with a 5-step horizon: the pixel path."""
+
+    def __init__(self) -> None:
+        super().__init__(horizon=5, task_description="frames")
+        self.observation_space = gym.spaces.Box(0, 255, shape=(2, 36, 36), dtype=np.uint8)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+    def _frame(self) -> np.ndarray:
+        return self.np_random.integers(0, 256, size=(2, 36, 36)).astype(np.uint8)
+
+    def _reset_sim(self, options):
+        return self._frame()
+
+    def _step_sim(self, action):
+        return self._frame(), float(action[0]), False, False
+
+    def _sim_state(self) -> dict[str, Any]:
+        return {}
+
+    def _set_sim_state(self, state: dict[str, Any]) -> None:
+        pass
+
+
+def make_policy(obs_shape: tuple[int, ...], action_dim: int, seed: int, **options: Any) -> PPOPolicy:
+    torch.manual_seed(seed)
+    config = PPOConfig(device="cpu", **options)
+    config.input_features = observation_features(obs_shape)
+    config.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(action_dim,))}
+    return PPOPolicy(config)
+
+
+def perturb_(policies: list[PPOPolicy], seed: int) -> None:
+    """The same random weight change on each policy (what a PPO update would do)."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for params in zip(*(p.parameters() for p in policies), strict=True):
+            delta = 0.1 * torch.randn(params[0].shape, generator=gen)
+            for p in params:
+                p.add_(delta)
+
+
+def assert_same_rollout(a: Rollout, b: Rollout) -> None:
+    for name in ROLLOUT_FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and x.shape == y.shape, name
+        assert torch.equal(x, y), name
+
+
+def assert_same_normalizer(a: PPOPolicy, b: PPOPolicy) -> None:
+    sa, sb = a.obs_normalizer.state_dict(), b.obs_normalizer.state_dict()
+    assert sa.keys() == sb.keys()
+    for key in sa:
+        assert sa[key].dtype == sb[key].dtype and torch.equal(sa[key], sb[key]), key
+
+
+def compare_collectors(
+    make_envs: Callable[[], BatchedEnv],
+    obs_shape: tuple[int, ...],
+    action_dim: int,
+    n_steps: int,
+    iterations: int,
+    **policy_options: Any,
+) -> int:
+    """Run the reference and the new collector side by side (same weights, same torch RNG
+    state), with a weight change between iterations; returns the number of episode ends."""
+    ref_policy = make_policy(obs_shape, action_dim, seed=3, **policy_options)
+    new_policy = make_policy(obs_shape, action_dim, seed=3, **policy_options)
+    ref = ReferenceCollector(make_envs(), ref_policy, n_steps, seed=11)
+    new = RolloutCollector(make_envs(), new_policy, n_steps, seed=11)
+    torch.manual_seed(0)
+    ends = 0
+    for iteration in range(iterations):
+        rng = torch.get_rng_state()
+        expected = ref.collect()
+        rng_after = torch.get_rng_state()
+        torch.set_rng_state(rng)
+        got = new.collect()
+        assert torch.equal(torch.get_rng_state(), rng_after)  # the same draws
+        assert_same_rollout(expected, got)
+        assert_same_normalizer(ref_policy, new_policy)
+        episodes = ref.episodes.pop()
+        assert new.episodes.pop() == episodes
+        assert new.episodes.state_dict() == ref.episodes.state_dict()
+        assert np.array_equal(new.obs, ref.obs.numpy())
+        ends += len(episodes)
+        perturb_([ref_policy, new_policy], seed=iteration)
+    return ends
+
+
+def test_collector_matches_the_reference_with_truncations_and_terminations():
+    def make_envs() -> BatchedEnv:
+        return BatchedEnv([ScaleEnv() for _ in range(7)])
+
+    assert compare_collectors(make_envs, (5,), 3, n_steps=13, iterations=4) > 20
+
+
+def test_collector_matches_the_reference_on_maze():
+    def make_envs() -> BatchedEnv:
+        return MAZE.make_batched_env(6, horizon=25)
+
+    assert compare_collectors(make_envs, (6,), 2, n_steps=40, iterations=3) >= 24
+
+
+def test_collector_matches_the_reference_with_relu_and_a_frozen_normaliser():
+    def make_envs() -> BatchedEnv:
+        return BatchedEnv([ScaleEnv() for _ in range(4)])
+
+    original = RunningMeanStd.__init__
+
+    def frozen_init(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        self.frozen = True
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(RunningMeanStd, "__init__", frozen_init)
+        compare_collectors(make_envs, (5,), 3, n_steps=6, iterations=2, activation="relu", hidden_dims=[16])
+
+
+def test_collector_matches_the_reference_on_pixels():
+    def make_envs() -> BatchedEnv:
+        return BatchedEnv([NoiseFrameEnv() for _ in range(3)])
+
+    compare_collectors(
+        make_envs, (2, 36, 36), 2, n_steps=7, iterations=2, hidden_dims=[16], cnn_feature_dim=16
+    )
+
+
+def test_host_mean_std_is_the_module_bit_for_bit():
+    rng = np.random.default_rng(0)
+    rms = RunningMeanStd(4)
+    host = HostMeanStd(rms)
+    for i in range(300):
+        n = int(rng.choice([1, 2, 3, 7, 10, 32]))
+        scales = 10.0 ** rng.uniform(-8, 5, size=(n, 4))
+        batch = (rng.standard_normal((n, 4)) * scales + 10.0 ** rng.uniform(-3, 3, size=4)).astype(np.float32)
+        if i % 5 == 0:
+            batch[:, 1] = 0.0
+        rms.update(torch.from_numpy(batch))
+        host.update(batch)
+        assert np.array_equal(host.mean, rms.mean.numpy()) and np.array_equal(host.var, rms.var.numpy())
+        assert host.count == float(rms.count)
+        assert np.array_equal(host.normalize(batch), rms.normalize(torch.from_numpy(batch)).numpy())
+    fresh = RunningMeanStd(4)
+    host.normalizer = fresh
+    host.write_back()
+    for key, value in rms.state_dict().items():
+        assert torch.equal(fresh.state_dict()[key], value), key
+
+
+def test_collector_resumes_exactly_from_its_state_dict():
+    """Collector A runs two iterations, its state goes through JSON into collector B (fresh envs,
+    A's weights and statistics); both then collect the same rollouts."""
+
+    def make_envs() -> BatchedEnv:
+        return MAZE.make_batched_env(4, horizon=30)
+
+    policy_a = make_policy((6,), 2, seed=1)
+    a = RolloutCollector(make_envs(), policy_a, n_steps=20, seed=5)
+    torch.manual_seed(0)
+    a.collect()
+    a.collect()
+    a.episodes.pop()
+    policy_b = make_policy((6,), 2, seed=2)
+    policy_b.load_state_dict(policy_a.state_dict())
+    b = RolloutCollector(make_envs(), policy_b, n_steps=20, seed=99)
+    b.load_state_dict(json.loads(json.dumps(a.state_dict())))
+    for _ in range(2):
+        rng = torch.get_rng_state()
+        expected = a.collect()
+        expected = Rollout(**{name: getattr(expected, name).clone() for name in ROLLOUT_FIELDS})
+        torch.set_rng_state(rng)
+        assert_same_rollout(expected, b.collect())
+        assert_same_normalizer(policy_a, policy_b)
+        assert a.episodes.pop() == b.episodes.pop()
