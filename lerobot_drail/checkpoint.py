@@ -300,6 +300,8 @@ RESUMABLE_CHANGES = (
     "tensorboard",
     "torch_threads",
     "dataset.root",
+    "policy.device",
+    "reward_model.device",
 )
 
 

@@ -134,6 +134,18 @@ class NoiseFrameEnv(TaskEnv):
         pass
 
 
+class StagingCollector(RolloutCollector):
+    """`RolloutCollector` on the path it takes for a policy on another device (host arrays copied
+    into the buffer once per rollout, observations and actions through explicit copies), run on
+    the CPU."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self._on_cpu = False
+        self._host = self._host_arrays()
+        assert not np.shares_memory(self._host["done"], self.rollout.done.numpy())
+
+
 def make_policy(obs_shape: tuple[int, ...], action_dim: int, seed: int, **options: Any) -> PPOPolicy:
     torch.manual_seed(seed)
     config = PPOConfig(device="cpu", **options)
@@ -172,6 +184,7 @@ def compare_collectors(
     action_dim: int,
     n_steps: int,
     iterations: int,
+    collector: type[RolloutCollector] = RolloutCollector,
     **policy_options: Any,
 ) -> int:
     """Run the reference and the new collector side by side (same weights, same torch RNG
@@ -179,7 +192,7 @@ def compare_collectors(
     ref_policy = make_policy(obs_shape, action_dim, seed=3, **policy_options)
     new_policy = make_policy(obs_shape, action_dim, seed=3, **policy_options)
     ref = ReferenceCollector(make_envs(), ref_policy, n_steps, seed=11)
-    new = RolloutCollector(make_envs(), new_policy, n_steps, seed=11)
+    new = collector(make_envs(), new_policy, n_steps, seed=11)
     torch.manual_seed(0)
     ends = 0
     for iteration in range(iterations):
@@ -200,11 +213,12 @@ def compare_collectors(
     return ends
 
 
-def test_collector_matches_the_reference_with_truncations_and_terminations():
+@pytest.mark.parametrize("collector", [RolloutCollector, StagingCollector])
+def test_collector_matches_the_reference_with_truncations_and_terminations(collector):
     def make_envs() -> BatchedEnv:
         return BatchedEnv([ScaleEnv() for _ in range(7)])
 
-    assert compare_collectors(make_envs, (5,), 3, n_steps=13, iterations=4) > 20
+    assert compare_collectors(make_envs, (5,), 3, n_steps=13, iterations=4, collector=collector) > 20
 
 
 def test_collector_matches_the_reference_on_maze():
@@ -229,12 +243,20 @@ def test_collector_matches_the_reference_with_relu_and_a_frozen_normaliser():
         compare_collectors(make_envs, (5,), 3, n_steps=6, iterations=2, activation="relu", hidden_dims=[16])
 
 
-def test_collector_matches_the_reference_on_pixels():
+@pytest.mark.parametrize("collector", [RolloutCollector, StagingCollector])
+def test_collector_matches_the_reference_on_pixels(collector):
     def make_envs() -> BatchedEnv:
         return BatchedEnv([NoiseFrameEnv() for _ in range(3)])
 
     compare_collectors(
-        make_envs, (2, 36, 36), 2, n_steps=7, iterations=2, hidden_dims=[16], cnn_feature_dim=16
+        make_envs,
+        (2, 36, 36),
+        2,
+        n_steps=7,
+        iterations=2,
+        collector=collector,
+        hidden_dims=[16],
+        cnn_feature_dim=16,
     )
 
 

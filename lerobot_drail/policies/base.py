@@ -8,6 +8,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.optim.optimizers import AdamConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
+from lerobot.utils.device_utils import is_torch_device_available
 
 from lerobot_drail.features import ReadsObservation
 
@@ -40,6 +41,13 @@ class StatePolicyConfig(ReadsObservation, PreTrainedConfig):
     )
 
     def __post_init__(self) -> None:
+        # LeRobot's __post_init__ would replace an unavailable device with the best one it finds,
+        # with a warning. A checkpoint trained on a GPU still loads on a CPU machine (an
+        # unavailable device becomes "cpu" here), but the trainer refuses such a run
+        # (`training.run.resolve_device`), so the device asked for is kept as `requested_device`.
+        self.requested_device = self.device
+        if self.device and not is_torch_device_available(self.device):
+            self.device = "cpu"
         super().__post_init__()
         if not self.hidden_dims:
             raise ValueError(f"{self.type}: hidden_dims must list at least one layer width")

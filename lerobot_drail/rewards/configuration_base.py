@@ -11,6 +11,7 @@ from lerobot.configs import RewardModelConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.optim.optimizers import AdamConfig, OptimizerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.device_utils import is_torch_device_available
 
 from lerobot_drail.features import ReadsObservation, observation_features
 from lerobot_drail.optim import RMSpropConfig
@@ -42,10 +43,19 @@ class AdversarialRewardConfig(ReadsObservation, RewardModelConfig):
     # channels (drail, diffail; GroupNorm with 4 groups, 2 ResNet layers per level).
     cnn_feature_dim: int = 512
     unet_channels: list[int] = field(default_factory=lambda: [4, 8, 16])
-    device: str | None = "cpu"
+    # None: the policy's device (`policy.device`), which the trainer fills in; the two must match
+    # (they share the observation normaliser and the rollout).
+    device: str | None = None
 
     def __post_init__(self) -> None:
+        # As the policy config's (policies/base.py); None stays None (not LeRobot's choice).
+        self.requested_device = self.device
+        follows_policy = self.device is None
+        if follows_policy or not is_torch_device_available(self.device):
+            self.device = "cpu"
         super().__post_init__()
+        if follows_policy:
+            self.device = None
         if self.optimizer not in ("adam", "rmsprop"):
             raise ValueError(f"reward_model.optimizer must be 'adam' or 'rmsprop', got {self.optimizer!r}")
         if self.batch_size <= 0 or self.batch_size % 2:

@@ -90,7 +90,10 @@ class OfflineLoop(TrainingLoop):
             cfg, task, self.dataset_stats
         )
         self.obs_key = cfg.policy.obs_key
-        self.obs, self.actions = normalize_dataset(expert, self.preprocessor, self.obs_key)
+        device = torch.device(cfg.policy.device)
+        self.policy.to(device)
+        obs, actions = normalize_dataset(expert, self.preprocessor, self.obs_key)
+        self.obs, self.actions = obs.to(device), actions.to(device)
         self.preset = cfg.policy.get_optimizer_preset()
         self.optimizer = build_optimizer(self.policy.get_optim_params(), self.preset, flush_denormals=True)
         self.optimizers = {"policy": self.optimizer}

@@ -14,10 +14,15 @@ One adversarial iteration (method-facts sections 1, 3, 5):
 4. PPO update on those rewards, with the learning rate decayed linearly to zero.
 The environment reward is then never used for learning, only reported. Without a reward
 model, steps 2-3 become `env_rewards` (the env reward, scaled by the return std).
+
+Models, expert tensors, the rollout buffer and every update live on `policy.device` (cpu by
+default); the environments step on the CPU, and the collector moves one batch of
+observations to the device and one of actions back per step.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from pathlib import Path
@@ -129,22 +134,25 @@ def env_rewards(
 
 
 def configure_models(cfg: TrainConfig, task: TaskSpec) -> tuple[PPOPolicy, AdversarialRewardModel | None]:
-    """Build the policy and reward model (None for RL on the env reward) for the task's dims;
-    they share one obs normaliser (the identity for pixel tasks, whose frames stay uint8 until
-    they reach a network)."""
+    """Build the policy and reward model (None for RL on the env reward) for the task's dims, on
+    `policy.device` (the reward model's `device` follows it); they share one obs normaliser (the
+    identity for pixel tasks, whose frames stay uint8 until they reach a network)."""
     if cfg.policy.type != "ppo":
         raise ValueError(f"the online trainer learns a 'ppo' policy, got policy.type={cfg.policy.type!r}")
     obs_shape = task_obs_shape(task)
     cfg.policy.input_features = observation_features(obs_shape)
     cfg.policy.output_features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(task.action_dim,))}
+    device = torch.device(cfg.policy.device)
     if cfg.reward_model is None:
-        return PPOPolicy(cfg.policy), None
+        return PPOPolicy(cfg.policy).to(device), None
     if not isinstance(cfg.reward_model, AdversarialRewardConfig):
         raise ValueError(f"reward_model.type={cfg.reward_model.type!r} is not an adversarial reward model")
     cfg.reward_model.set_dims(obs_shape, task.action_dim)
     cfg.reward_model.obs_clip = cfg.policy.obs_clip
-    policy = PPOPolicy(cfg.policy)
-    reward_model = make_reward_model(cfg.reward_model)
+    if cfg.reward_model.device is None:
+        cfg.reward_model.device = cfg.policy.device
+    policy = PPOPolicy(cfg.policy).to(device)
+    reward_model = make_reward_model(cfg.reward_model).to(device)
     reward_model.share_obs_normalizer(policy.obs_normalizer)
     return policy, reward_model
 
@@ -161,11 +169,16 @@ class OnlineLoop(TrainingLoop):
     def __init__(self, cfg: TrainConfig, task: TaskSpec):
         self.cfg, self.task, self.hp = cfg, task, cfg.ppo
         hp = cfg.ppo
+        self.device = device = torch.device(cfg.policy.device)
         self.expert = (
             load_expert(cfg, task, trim_at_success=task.trims_demos_at_success)
             if cfg.reward_model is not None
             else None
         )
+        if self.expert is not None and device.type != "cpu":
+            self.expert = dataclasses.replace(
+                self.expert, obs=self.expert.obs.to(device), actions=self.expert.actions.to(device)
+            )
         self.policy, self.reward_model = configure_models(cfg, task)
         self.envs = task.make_batched_env(hp.n_envs, **cfg.env_options)
         self.collector = RolloutCollector(self.envs, self.policy, hp.n_steps, seed=cfg.seed)
@@ -176,11 +189,11 @@ class OnlineLoop(TrainingLoop):
         if self.reward_model is not None:
             self.optimizers["reward_model"] = self.reward_model.make_optimizer()
         # The env reward's return statistics (RL on the env reward); a reward model keeps its own.
-        self.env_return_normalizer = RunningMeanStd((), clip=None)
+        self.env_return_normalizer = RunningMeanStd((), clip=None).to(device)
         self.loss_fn = torch.compile(ppo_loss, dynamic=False) if cfg.compile else ppo_loss
         self.steps_per_iteration = hp.n_envs * hp.n_steps
         self.n_units = iterations_for(cfg.total_env_steps, hp)
-        self.running_return = torch.zeros(hp.n_envs)
+        self.running_return = torch.zeros(hp.n_envs, device=device)
         self.recent: list[dict[str, float]] = []  # the recent episodes behind the train_* metrics
         self.save_every = max(1, cfg.save_every_env_steps // self.steps_per_iteration)
         self.eval_every = (

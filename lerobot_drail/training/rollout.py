@@ -46,13 +46,14 @@ class Rollout:
         obs_dim: int | Sequence[int],
         action_dim: int,
         obs_dtype: torch.dtype = torch.float32,
+        device: torch.device | str = "cpu",
     ) -> Rollout:
         def zeros(*shape: int) -> torch.Tensor:
-            return torch.zeros(*shape, dtype=torch.float32)
+            return torch.zeros(*shape, dtype=torch.float32, device=device)
 
         obs_shape = (obs_dim,) if isinstance(obs_dim, int) else tuple(obs_dim)
         return cls(
-            obs=torch.zeros(n_steps, n_envs, *obs_shape, dtype=obs_dtype),
+            obs=torch.zeros(n_steps, n_envs, *obs_shape, dtype=obs_dtype, device=device),
             actions=zeros(n_steps, n_envs, action_dim),
             env_actions=zeros(n_steps, n_envs, action_dim),
             log_probs=zeros(n_steps, n_envs),
@@ -124,6 +125,11 @@ class EpisodeStats:
         self.successes = np.asarray(state["successes"], dtype=bool)
 
 
+# Fields the collector writes on the host every step: on the CPU the rollout buffer's own memory,
+# on another device host arrays copied into the buffer once per rollout.
+HOST_FIELDS = ("env_actions", "env_rewards", "done", "bootstrap")
+
+
 class RolloutCollector:
     """Steps the policy in the batched env for `n_steps`, one batched forward per step.
 
@@ -134,44 +140,65 @@ class RolloutCollector:
     `policy.sample_normalized`, with a fraction of torch's per-op overhead, so the rollouts
     and the normaliser's moments are bit for bit theirs. The moments are written back to the
     normaliser's buffers once, at the end of `collect`.
+
+    The rollout buffer lives on the policy's device. The envs step on the CPU; with the policy
+    on another device (a GPU), each step moves the batch of normalised observations to the
+    device and the batch of sampled actions back, and the host-side fields (`HOST_FIELDS`) go
+    to the device once per rollout (steps with a time-limit truncation also move those envs'
+    final observations and values).
     """
 
     def __init__(self, envs: BatchedEnv, policy: PPOPolicy, n_steps: int, seed: int):
         self.envs = envs
         self.policy = policy
+        self.device = device = policy.log_std.device
         obs_space = envs.single_observation_space
         action_dim = envs.single_action_space.shape[0]
         # Pixel observations (uint8) are kept as uint8; vector observations are float32.
         if obs_space.dtype not in (np.uint8, np.float32):
             raise TypeError(f"observations must be float32 vectors or uint8 frames, got {obs_space.dtype}")
         obs_dtype = torch.uint8 if obs_space.dtype == np.uint8 else torch.float32
-        self.rollout = Rollout.allocate(n_steps, envs.num_envs, obs_space.shape, action_dim, obs_dtype)
+        self.rollout = ro = Rollout.allocate(
+            n_steps, envs.num_envs, obs_space.shape, action_dim, obs_dtype, device=device
+        )
         self.action_low = np.asarray(envs.single_action_space.low, dtype=np.float32)
         self.action_high = np.asarray(envs.single_action_space.high, dtype=np.float32)
         self.obs: np.ndarray = envs.reset(seed=seed)
         self.episodes = EpisodeStats(envs.num_envs)
-        ro = self.rollout
-        # Per-step views of the buffer: torch rows for the policy, numpy rows for the rest.
+        # Per-step views of the buffer for the policy, and numpy arrays for the rest.
         self._rows = {name: getattr(ro, name).unbind(0) for name in ("obs", "actions", "log_probs", "values")}
-        self._np = {
-            name: getattr(ro, name).numpy()
-            for name in ("obs", "actions", "env_actions", "values", "env_rewards", "done", "bootstrap")
-        }
+        self._on_cpu = device.type == "cpu"
+        self._host = self._host_arrays()
+
+    def _host_arrays(self) -> dict[str, np.ndarray]:
+        """What `collect` writes in numpy: on the CPU the buffer's own memory (`HOST_FIELDS`, the
+        normalised observations and the actions; no copies at all), else host arrays of
+        `HOST_FIELDS`."""
+        ro = self.rollout
+        if self._on_cpu:
+            return {name: getattr(ro, name).numpy() for name in (*HOST_FIELDS, "obs", "actions")}
+        return {name: np.zeros(getattr(ro, name).shape, dtype=np.float32) for name in HOST_FIELDS}
 
     @torch.inference_mode()
     def collect(self) -> Rollout:
-        ro, envs = self.rollout, self.envs
+        ro, envs, device, on_cpu = self.rollout, self.envs, self.device, self._on_cpu
         normalizer = host_normalizer(self.policy.obs_normalizer)
         sampler = self.policy.sampler()
-        host, rows = self._np, self._rows
+        host, rows = self._host, self._rows
         host["bootstrap"].fill(0.0)
         obs = self.obs
         for step in range(ro.n_steps):
             normalizer.update(obs)
-            normalizer.normalize(obs, out=host["obs"][step])
-            value = sampler.sample(rows["obs"][step], rows["actions"][step], rows["log_probs"][step])[2]
+            if on_cpu:
+                normalizer.normalize(obs, out=host["obs"][step])
+                obs_n = rows["obs"][step]
+            else:  # the step's one transfer to the device
+                obs_n = rows["obs"][step].copy_(torch.from_numpy(normalizer.normalize(obs)))
+            value = sampler.sample(obs_n, rows["actions"][step], rows["log_probs"][step])[2]
             rows["values"][step].copy_(value)
-            env_action = np.minimum(host["actions"][step], self.action_high, out=host["env_actions"][step])
+            # ... and its one transfer back
+            action = host["actions"][step] if on_cpu else rows["actions"][step].cpu().numpy()
+            env_action = np.minimum(action, self.action_high, out=host["env_actions"][step])
             np.maximum(env_action, self.action_low, out=env_action)
             result = envs.step(env_action)
             finished = result.terminated | result.truncated
@@ -179,12 +206,15 @@ class RolloutCollector:
             host["done"][step] = finished
             if result.truncated.any():
                 idx = np.flatnonzero(result.truncated)
-                final_obs = torch.from_numpy(normalizer.normalize(result.final_obs[idx]))
-                host["bootstrap"][step, idx] = sampler.value(final_obs).numpy()
+                final_obs = torch.from_numpy(normalizer.normalize(result.final_obs[idx])).to(device)
+                host["bootstrap"][step, idx] = sampler.value(final_obs).cpu().numpy()
             self.episodes.update(result.reward, result.success, finished)
             obs = self.obs = result.obs
-        ro.last_value.copy_(sampler.value(torch.from_numpy(normalizer.normalize(obs))))
+        ro.last_value.copy_(sampler.value(torch.from_numpy(normalizer.normalize(obs)).to(device)))
         normalizer.write_back()
+        if not on_cpu:
+            for name in HOST_FIELDS:
+                getattr(ro, name).copy_(torch.from_numpy(host[name]))
         return ro
 
     def state_dict(self) -> dict[str, Any]:

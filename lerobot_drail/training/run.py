@@ -147,9 +147,61 @@ def run_evaluation(
     )
 
 
+def resolve_device(cfg: TrainConfig) -> torch.device:
+    """The run's torch device, `policy.device` ("cpu" by default, "cuda" or "cuda:<i>" for a
+    GPU), also written into `reward_model.device` where that is unset. The environments always
+    run on the CPU. Raises ValueError, naming the setting, for a device this machine lacks, for
+    other device types (the running normaliser keeps float64 statistics, which mps lacks), and
+    for a reward model placed elsewhere than the policy (they share the normaliser and the
+    rollout)."""
+    requested = getattr(cfg.policy, "requested_device", cfg.policy.device)
+    if requested is None:  # null: LeRobot's automatic choice, made when the config was built
+        requested = cfg.policy.device
+    device = _available_device("policy.device", requested)
+    cfg.policy.device = requested
+    reward = cfg.reward_model
+    if reward is not None:
+        asked = getattr(reward, "requested_device", reward.device)
+        if asked is not None and _available_device("reward_model.device", asked) != device:
+            raise ValueError(
+                f"reward_model.device={asked} but policy.device={requested}: the reward model shares the "
+                "policy's observation normaliser and rollout, so it runs on the policy's device; leave "
+                "reward_model.device unset to follow policy.device"
+            )
+        reward.device = requested
+    return device
+
+
+def _available_device(setting: str, name: str) -> torch.device:
+    """`name` as a torch device with its index (cuda:0 for cuda); ValueError where unavailable."""
+    try:
+        device = torch.device(name)
+    except RuntimeError:
+        device = None
+    if device is None or device.type not in ("cpu", "cuda"):
+        raise ValueError(
+            f"{setting}={name}: the trainer runs on 'cpu' (the default) or 'cuda' ('cuda:<index>')"
+        )
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(
+                f"{setting}={name} but CUDA is not available on this machine (torch {torch.__version__}, "
+                f"CUDA build {torch.version.cuda or 'none'}); the default, cpu, trains on the CPU"
+            )
+        index = 0 if device.index is None else device.index
+        if index >= torch.cuda.device_count():
+            raise ValueError(
+                f"{setting}={name} but this machine has {torch.cuda.device_count()} CUDA device(s)"
+            )
+        device = torch.device("cuda", index)
+    return device
+
+
 def run_training(cfg: TrainConfig, make_loop: Callable[[TrainConfig, TaskSpec], TrainingLoop]) -> TrainResult:
     """Train the loop that `make_loop(cfg, task)` builds; returns the final checkpoint. The run
-    folder is locked for the whole run (see `checkpoint.run_locked`)."""
+    folder is locked for the whole run (see `checkpoint.run_locked`); the device is checked
+    before anything is written (`resolve_device`)."""
+    resolve_device(cfg)
     cfg.resolve_paths()
     return ckpt.run_locked(Path(cfg.output_dir), lambda: _run(cfg, make_loop))
 
