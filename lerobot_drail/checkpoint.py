@@ -301,6 +301,8 @@ RESUMABLE_CHANGES = (
     "torch_threads",
     "ppo.fused_update",
     "dataset.root",
+    "policy.device",
+    "reward_model.device",
 )
 
 
