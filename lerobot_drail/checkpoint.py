@@ -297,6 +297,7 @@ RESUMABLE_CHANGES = (
     "eval_every_epochs",
     "progress",
     "compile",
+    "discriminator_step",
     "tensorboard",
     "torch_threads",
     "ppo.fused_update",

@@ -13,6 +13,9 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.rewards.drail.configuration_drail import DrailConfig
 
+# Values of `TrainConfig.discriminator_step`.
+DISCRIMINATOR_STEPS = ("auto", "autograd", "fused", "compiled")
+
 
 @dataclass
 class PPOHyperparameters:
@@ -122,10 +125,17 @@ class TrainConfig:
     init_from: str | None = None
     save_every_env_steps: int = 1_000_000
     torch_threads: int = 1
-    # torch.compile the PPO minibatch step: the fused step where `ppo.fused_update` applies
-    # (state policies), else the loss. Faster updates after tens of seconds of compilation;
-    # needs a C++ compiler. Off by default.
+    # torch.compile the PPO minibatch step (the fused step where `ppo.fused_update` applies,
+    # i.e. state policies, else the loss) and, with discriminator_step "auto", the fused
+    # discriminator step. Faster updates after tens of seconds of compilation; needs a C++
+    # compiler. Off by default.
     compile: bool = False
+    # How the discriminator of DRAIL and DiffAIL on vector observations is updated (and its
+    # rewards relabelled): "fused" (a hand-written backward of the denoiser instead of autograd;
+    # the same random draws, the same results to float rounding), "compiled" (that step
+    # torch.compiled), "autograd" (the plain autograd step), or "auto" = "compiled" with
+    # `compile`, else "fused". Other reward models (GAIL, WAIL, images) always use autograd.
+    discriminator_step: str = "auto"
     progress: bool = True
     tensorboard: bool = False
     # Offline training only (reward_model: null): passes over the dataset, minibatch size,
@@ -140,6 +150,10 @@ class TrainConfig:
             raise ValueError(f"total_env_steps must be positive, got {self.total_env_steps}")
         if self.save_every_env_steps <= 0:
             raise ValueError(f"save_every_env_steps must be positive, got {self.save_every_env_steps}")
+        if self.discriminator_step not in DISCRIMINATOR_STEPS:
+            raise ValueError(
+                f"discriminator_step must be one of {', '.join(DISCRIMINATOR_STEPS)}, got {self.discriminator_step!r}"
+            )
         if self.torch_threads <= 0:
             raise ValueError(f"torch_threads must be positive, got {self.torch_threads}")
         if self.epochs is not None and self.epochs <= 0:

@@ -81,6 +81,64 @@ class TimeEmbeddedMLP(nn.Module):
             h = torch.relu(layer(h) + embedding(t))
         return self.out(h)
 
+    # --- without autograd ------------------------------------------------------------------------
+    # `forward` without building a graph, and its backward by hand: for a discriminator
+    # minibatch, autograd's per-op bookkeeping costs as much as the matmuls. Call them under
+    # `torch.no_grad()`.
+
+    def forward_cached(
+        self, x_t: torch.Tensor, t: torch.Tensor, cond: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """`forward`'s output and the layer inputs that `backward_cached` needs (the network
+        input, then each hidden layer's ReLU output)."""
+        h = x_t if cond is None else torch.cat([x_t, cond], dim=-1)
+        inputs = [h]
+        for layer, embedding in zip(self.hidden, self.time_embeddings, strict=True):
+            # The embedding rows, then h W^T accumulated onto them, then the bias: one pass fewer
+            # than addmm with a broadcast bias (same sum, another rounding order).
+            h = embedding.weight.index_select(0, t).addmm_(h, layer.weight.t()).add_(layer.bias).relu_()
+            inputs.append(h)
+        return torch.addmm(self.out.bias, h, self.out.weight.t()), inputs
+
+    def backward_cached(
+        self, grad_out: torch.Tensor, t: torch.Tensor, inputs: list[torch.Tensor]
+    ) -> list[torch.Tensor]:
+        """d(loss)/d(parameter) for every parameter, in `parameters()` order, from
+        grad_out = d(loss)/d(output) of the `forward_cached` call that returned `inputs`."""
+        layers = [*self.hidden, self.out]
+        tables = [embedding.weight for embedding in self.time_embeddings]
+        weight_grads: list[torch.Tensor] = [None] * len(layers)
+        bias_grads: list[torch.Tensor] = [None] * len(layers)
+        table_grads: list[torch.Tensor] = [None] * len(tables)
+        grad = grad_out
+        for k in reversed(range(len(layers))):
+            if k < len(tables):  # through the ReLU, then into the timestep table
+                grad = torch.ops.aten.threshold_backward(grad, inputs[k + 1], 0)
+                table_grads[k] = torch.zeros_like(tables[k]).index_add_(0, t, grad)
+            weight_grads[k] = grad.t() @ inputs[k]
+            bias_grads[k] = grad.sum(dim=0)
+            if k > 0:
+                grad = grad @ layers[k].weight
+        # `parameters()` order is registration order: hidden layers, timestep tables, output layer.
+        hidden = [g for k in range(len(tables)) for g in (weight_grads[k], bias_grads[k])]
+        return [*hidden, *table_grads, weight_grads[-1], bias_grads[-1]]
+
+    def forward_chunked(
+        self, x_t: torch.Tensor, t: torch.Tensor, cond: torch.Tensor | None = None, chunk: int = 512
+    ) -> torch.Tensor:
+        """`forward` without autograd, `chunk` rows at a time (rows are independent), so that
+        the activations of a large batch stay in the CPU cache."""
+        with torch.no_grad():
+            if x_t.shape[0] <= chunk:
+                return self.forward_cached(x_t, t, cond)[0]
+            conds = [None] * -(-x_t.shape[0] // chunk) if cond is None else cond.split(chunk)
+            return torch.cat(
+                [
+                    self.forward_cached(x, s, c)[0]
+                    for x, s, c in zip(x_t.split(chunk), t.split(chunk), conds, strict=True)
+                ]
+            )
+
 
 def denoising_loss(
     denoiser: nn.Module,

@@ -54,3 +54,93 @@ def build_optimizer(
     else:
         optimizer = preset.build(params)
     return flush_denormals_in_step(optimizer) if flush_denormals else optimizer
+
+
+def fused_adam_step(optimizer: torch.optim.Optimizer) -> None:
+    """`optimizer.step()` for a fused `torch.optim.Adam` whose state exists, by calling its
+    kernel (`torch._fused_adam_`) directly: the same kernel on the same tensors, so the same
+    numbers, without `Optimizer.step`'s per-call Python (group building, device grouping,
+    profiler scope), which costs about as much as the kernel for a model of half a million
+    parameters on the CPU. The step hooks (`nn.flush_denormals_in_step`'s) still run. Anything
+    else (another optimizer, options the kernel call here does not pass, a parameter without a
+    gradient or without state yet) goes through `optimizer.step()`."""
+    groups = _fused_adam_groups(optimizer)
+    if groups is None:
+        optimizer.step()
+        return
+    pre_hooks = [*_global_pre_hooks().values(), *optimizer._optimizer_step_pre_hooks.values()]
+    post_hooks = [*optimizer._optimizer_step_post_hooks.values(), *_global_post_hooks().values()]
+    for hook in pre_hooks:
+        if hook(optimizer, (), {}) is not None:  # a hook that rewrites step()'s arguments
+            raise RuntimeError("fused_adam_step does not support step pre-hooks that return arguments")
+    with torch.no_grad():
+        for group, (params, grads, exp_avgs, exp_avg_sqs, steps) in groups:
+            beta1, beta2 = group["betas"]
+            torch._foreach_add_(steps, 1)
+            torch._fused_adam_(
+                params,
+                grads,
+                exp_avgs,
+                exp_avg_sqs,
+                [],
+                steps,
+                amsgrad=False,
+                lr=group["lr"],
+                beta1=beta1,
+                beta2=beta2,
+                weight_decay=group["weight_decay"],
+                eps=group["eps"],
+                maximize=False,
+                grad_scale=None,
+                found_inf=None,
+            )
+    for hook in post_hooks:
+        hook(optimizer, (), {})
+
+
+def _fused_adam_groups(optimizer: torch.optim.Optimizer) -> list | None:
+    """Per param group: (group, (params, grads, exp_avgs, exp_avg_sqs, steps)) where
+    `fused_adam_step` can call the kernel, else None. (`fused=True` has already checked the
+    parameters' devices and dtypes; one kernel call takes one device and dtype.)"""
+    if type(optimizer) is not torch.optim.Adam or not hasattr(torch, "_fused_adam_"):
+        return None
+    if (
+        getattr(optimizer, "grad_scale", None) is not None
+        or getattr(optimizer, "found_inf", None) is not None
+    ):
+        return None
+    groups = []
+    for group in optimizer.param_groups:
+        if not group.get("fused") or any(group.get(key) for key in _UNSUPPORTED_OPTIONS):
+            return None
+        if isinstance(group["lr"], torch.Tensor) or any(isinstance(b, torch.Tensor) for b in group["betas"]):
+            return None
+        params, grads, exp_avgs, exp_avg_sqs, steps = [], [], [], [], []
+        for param in group["params"]:
+            state = optimizer.state.get(param)
+            if not state or param.grad is None:
+                return None
+            params.append(param)
+            grads.append(param.grad)
+            exp_avgs.append(state["exp_avg"])
+            exp_avg_sqs.append(state["exp_avg_sq"])
+            steps.append(state["step"])
+        if params and any(p.dtype != params[0].dtype or p.device != params[0].device for p in params):
+            return None
+        groups.append((group, (params, grads, exp_avgs, exp_avg_sqs, steps)))
+    return groups
+
+
+_UNSUPPORTED_OPTIONS = ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
+
+
+def _global_pre_hooks() -> dict:
+    from torch.optim import optimizer as optimizer_module
+
+    return optimizer_module._global_optimizer_pre_hooks
+
+
+def _global_post_hooks() -> dict:
+    from torch.optim import optimizer as optimizer_module
+
+    return optimizer_module._global_optimizer_post_hooks

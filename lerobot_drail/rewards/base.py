@@ -95,21 +95,16 @@ class AdversarialRewardModel(PreTrainedRewardModel):
             torch.cat([expert_actions, agent_actions]),
             n_evaluations=2 if agent_obs.shape[0] == n_expert else 1,
         )
-        expert_logits, agent_logits = logits[:n_expert], logits[n_expert:]
-        expert_loss = F.softplus(-expert_logits).mean()
-        agent_loss = F.softplus(agent_logits).mean()
-        with torch.no_grad():
-            stats = {
-                "disc_loss": (expert_loss + agent_loss).item(),
-                "d_expert": torch.sigmoid(expert_logits).mean().item(),
-                "d_agent": torch.sigmoid(agent_logits).mean().item(),
-            }
-        return expert_loss + agent_loss, stats
+        loss, stats = bce_loss(logits, n_expert)
+        return loss, {key: value.item() for key, value in stats.items()}
 
     def reward_normalized(self, obs_n: Tensor, actions: Tensor) -> Tensor:
         """The policy's reward before return normalisation: log D - log(1 - D) + offset, or
         with `reward_type="gail"` -log(1 - D) + offset = softplus(logit) + offset."""
-        logits = self.logits_normalized(obs_n, actions)
+        return self.reward_from_logits(self.logits_normalized(obs_n, actions))
+
+    def reward_from_logits(self, logits: Tensor) -> Tensor:
+        """`reward_normalized` from the logits."""
         if self.config.reward_type == "gail":
             logits = F.softplus(logits)
         return logits + self.config.reward_offset
@@ -151,6 +146,36 @@ class AdversarialRewardModel(PreTrainedRewardModel):
     def push_model_to_hub(self, cfg, *args: Any, **kwargs: Any) -> None:  # noqa: D401
         """Not supported: publish reward models with `lerobot-drail-push`."""
         raise NotImplementedError("publish reward models with lerobot-drail-push")
+
+
+def bce_loss(logits: Tensor, n_expert: int) -> tuple[Tensor, dict[str, Tensor]]:
+    """BCE(D(expert), 1) + BCE(D(agent), 0) of logits ordered [expert, agent], each averaged over
+    its part, and its statistics as detached 0-d tensors (disc_loss, d_expert, d_agent)."""
+    expert_logits, agent_logits = logits[:n_expert], logits[n_expert:]
+    expert_loss = F.softplus(-expert_logits).mean()
+    agent_loss = F.softplus(agent_logits).mean()
+    with torch.no_grad():
+        stats = {
+            "disc_loss": expert_loss + agent_loss,
+            "d_expert": torch.sigmoid(expert_logits).mean(),
+            "d_agent": torch.sigmoid(agent_logits).mean(),
+        }
+    return expert_loss + agent_loss, stats
+
+
+def bce_loss_grad(logits: Tensor, n_expert: int) -> tuple[dict[str, Tensor], Tensor]:
+    """`bce_loss`'s statistics and its gradient with respect to the logits, without autograd."""
+    expert_logits, agent_logits = logits[:n_expert], logits[n_expert:]
+    sigmoid_neg_expert = torch.sigmoid(-expert_logits)
+    sigmoid_agent = torch.sigmoid(agent_logits)
+    stats = {
+        "disc_loss": F.softplus(-expert_logits).mean() + F.softplus(agent_logits).mean(),
+        "d_expert": torch.sigmoid(expert_logits).mean(),
+        "d_agent": sigmoid_agent.mean(),
+    }
+    # d softplus(-x) / dx = -sigmoid(-x), d softplus(x) / dx = sigmoid(x)
+    grad = torch.cat([sigmoid_neg_expert / -n_expert, sigmoid_agent / agent_logits.shape[0]])
+    return stats, grad
 
 
 def _dataset_obs_shape(features: dict[str, Any]) -> tuple[int, ...]:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,12 +35,13 @@ from lerobot.rewards.factory import make_reward_model
 from lerobot.utils.constants import ACTION
 
 from lerobot_drail import checkpoint as ckpt
-from lerobot_drail.configs import PPOHyperparameters, TrainConfig
+from lerobot_drail.configs import DISCRIMINATOR_STEPS, PPOHyperparameters, TrainConfig
 from lerobot_drail.features import observation_features, task_obs_shape
 from lerobot_drail.nn import RunningMeanStd
 from lerobot_drail.optim import build_optimizer
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.rewards.base import AdversarialRewardConfig, AdversarialRewardModel
+from lerobot_drail.rewards.diffusion_discriminator import FusedDiscriminatorStep
 from lerobot_drail.tasks import TaskSpec
 from lerobot_drail.training.ppo import ppo_update, scale_by_return_std
 from lerobot_drail.training.rollout import Rollout, RolloutCollector
@@ -50,6 +52,10 @@ logger = logging.getLogger(__name__)
 # Transitions per reward-model forward when relabelling pixel rollouts.
 RELABEL_CHUNK = 512
 
+# One discriminator update on (expert obs, expert actions, agent obs, agent actions), returning
+# the update's statistics (floats or 0-d tensors).
+DiscriminatorStep = Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], dict[str, Any]]
+
 
 def update_discriminator(
     reward_model: AdversarialRewardModel,
@@ -57,10 +63,14 @@ def update_discriminator(
     expert_obs_n: torch.Tensor,
     expert_actions: torch.Tensor,
     rollout: Rollout,
+    step: DiscriminatorStep | None = None,
 ) -> dict[str, float]:
     """At most one pass over the rollout's agent data, paired with `disc_epochs` shuffled passes
     over the expert set (full minibatches only): min(rollout / batch, disc_epochs x
-    floor(N_expert / batch)) steps, as the original code's discriminator loop."""
+    floor(N_expert / batch)) steps, as the original code's discriminator loop.
+
+    `step` performs each update (default: `discriminator_step(reward_model, optimizer)`); every
+    kind draws the same random numbers."""
     batch = reward_model.config.batch_size
     epochs = getattr(reward_model.config, "disc_epochs", 1)
     agent_obs, agent_actions = rollout.flat("obs"), rollout.flat("env_actions")
@@ -71,31 +81,71 @@ def update_discriminator(
     expert_order = torch.cat(
         [torch.randperm(expert_obs_n.shape[0])[: expert_batches * batch] for _ in range(passes)]
     )[: n_updates * batch].view(n_updates, batch)
-    totals: dict[str, float] = {}
+    step = step or discriminator_step(reward_model, optimizer)
+    history: dict[str, list] = {}
     for agent_idx, expert_idx in zip(agent_order, expert_order, strict=True):
-        loss, stats = reward_model.discriminator_loss_normalized(
+        stats = step(
             expert_obs_n[expert_idx],
             expert_actions[expert_idx],
             agent_obs[agent_idx],
             agent_actions[agent_idx],
         )
+        for key, value in stats.items():
+            history.setdefault(key, []).append(value)
+    # The fused step's statistics stay tensors until here: one conversion, not one per step; the
+    # sum is the same float64 running sum as over `.item()` values.
+    return {key: sum(_as_floats(values)) / max(n_updates, 1) for key, values in history.items()}
+
+
+def resolve_discriminator_step(cfg: TrainConfig) -> str:
+    """`cfg.discriminator_step` with "auto" resolved: "compiled" with `cfg.compile`, else "fused"."""
+    if cfg.discriminator_step == "auto":
+        return "compiled" if cfg.compile else "fused"
+    return cfg.discriminator_step
+
+
+def discriminator_step(
+    reward_model: AdversarialRewardModel, optimizer: torch.optim.Optimizer, kind: str = "fused"
+) -> DiscriminatorStep:
+    """One discriminator update on (expert obs, expert actions, agent obs, agent actions),
+    returning its statistics. `kind` (`TrainConfig.discriminator_step`): "fused" or
+    "compiled" give a `FusedDiscriminatorStep` (compiled or not) where the model has one (DRAIL
+    and DiffAIL on vectors) and the autograd step elsewhere; "autograd" always gives
+    `discriminator_loss_normalized`, `backward` and `optimizer.step()`. ("auto" is resolved
+    by `resolve_discriminator_step`.)"""
+    if kind not in DISCRIMINATOR_STEPS[1:]:
+        raise ValueError(f"discriminator_step must be one of {DISCRIMINATOR_STEPS[1:]}, got {kind!r}")
+    if kind != "autograd" and getattr(reward_model, "supports_fused_step", False):
+        return FusedDiscriminatorStep(reward_model, optimizer, compile=kind == "compiled")
+
+    def autograd_step(
+        expert_obs: torch.Tensor, expert_act: torch.Tensor, agent_obs: torch.Tensor, agent_act: torch.Tensor
+    ) -> dict[str, float]:
+        loss, stats = reward_model.discriminator_loss_normalized(expert_obs, expert_act, agent_obs, agent_act)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
-        for key, value in stats.items():
-            totals[key] = totals.get(key, 0.0) + value
-    return {key: value / max(n_updates, 1) for key, value in totals.items()}
+        return stats
+
+    return autograd_step
+
+
+def _as_floats(values: list) -> list[float]:
+    if values and isinstance(values[0], torch.Tensor):
+        return torch.stack(values).double().tolist()
+    return values
 
 
 @torch.no_grad()
 def relabel_rewards(
-    reward_model: AdversarialRewardModel, rollout: Rollout, running_return: torch.Tensor
+    reward_model: AdversarialRewardModel, rollout: Rollout, running_return: torch.Tensor, fused: bool = True
 ) -> None:
     """Fill `rollout.rewards` from the reward model in one batched pass.
 
     With `normalize_reward`, each reward is divided by the running std of the per-env
     discounted reward return (no centring, no clipping); `running_return` carries that
-    return across iterations and is updated in place.
+    return across iterations and is updated in place. With `fused` (and a model that supports
+    it) the rewards come from `fused_reward_normalized`: the same draws, in cache-sized chunks.
     """
     obs, env_actions = rollout.flat("obs"), rollout.flat("env_actions")
     if obs.dim() > 2:  # images: chunks bound the U-Net / CNN activation memory
@@ -105,6 +155,8 @@ def relabel_rewards(
                 for o, a in zip(obs.split(RELABEL_CHUNK), env_actions.split(RELABEL_CHUNK), strict=True)
             ]
         )
+    elif fused and getattr(reward_model, "supports_fused_step", False):
+        rewards = reward_model.fused_reward_normalized(obs, env_actions)
     else:
         rewards = reward_model.reward_normalized(obs, env_actions)
     rewards = rewards.view(rollout.n_steps, rollout.n_envs)
@@ -188,6 +240,10 @@ class OnlineLoop(TrainingLoop):
         self.optimizers = {"policy": self.policy_optimizer}
         if self.reward_model is not None:
             self.optimizers["reward_model"] = self.reward_model.make_optimizer()
+            self.disc_step_kind = resolve_discriminator_step(cfg)
+            self.disc_step = discriminator_step(
+                self.reward_model, self.optimizers["reward_model"], self.disc_step_kind
+            )
         # The env reward's return statistics (RL on the env reward); a reward model keeps its own.
         self.env_return_normalizer = RunningMeanStd((), clip=None).to(device)
         self.steps_per_iteration = hp.n_envs * hp.n_steps
@@ -225,10 +281,17 @@ class OnlineLoop(TrainingLoop):
         else:
             expert_obs_n = policy.obs_normalizer.normalize(self.expert.obs)
             disc_stats = update_discriminator(
-                reward_model, self.optimizers["reward_model"], expert_obs_n, self.expert.actions, rollout
+                reward_model,
+                self.optimizers["reward_model"],
+                expert_obs_n,
+                self.expert.actions,
+                rollout,
+                self.disc_step,
             )
             t2 = time.perf_counter()
-            relabel_rewards(reward_model, rollout, self.running_return)
+            relabel_rewards(
+                reward_model, rollout, self.running_return, fused=self.disc_step_kind != "autograd"
+            )
         t3 = time.perf_counter()
         ppo_stats = ppo_update(policy, optimizer, rollout, hp, compile=self.cfg.compile)
         t4 = time.perf_counter()

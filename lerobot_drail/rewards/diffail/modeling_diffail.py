@@ -5,9 +5,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP, denoising_loss
-from lerobot_drail.rewards.base import AdversarialRewardModel
+from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP
 from lerobot_drail.rewards.diffail.configuration_diffail import DiffAILConfig
+from lerobot_drail.rewards.diffusion_discriminator import DiffusionRewardModel
 from lerobot_drail.vision import UNetDenoiser, stack_action_channels
 
 
@@ -17,7 +17,13 @@ def exp_neg_logit(loss: Tensor, min_loss: float = 1e-6) -> Tensor:
     return -loss - torch.log(-torch.expm1(-loss))
 
 
-class DiffAILRewardModel(AdversarialRewardModel):
+def exp_neg_logit_grad(loss: Tensor, min_loss: float = 1e-6) -> Tensor:
+    """d exp_neg_logit(L) / dL = -1 - 1 / expm1(L), zero where L is floored (below `min_loss`)."""
+    floored = loss.clamp_min(min_loss)
+    return torch.where(loss >= min_loss, -1.0 - 1.0 / torch.expm1(floored), 0.0)
+
+
+class DiffAILRewardModel(DiffusionRewardModel):
     """D = exp(-L_diff(s, a)): low denoising loss means "looks like the expert". The loss is
     BCE on that D (the expert term is exactly L_diff) and the reward log D - log(1 - D), as in
     DRAIL; one timestep (antithetic) and one noise draw per sample, fresh on every call.
@@ -37,22 +43,19 @@ class DiffAILRewardModel(AdversarialRewardModel):
                 config.input_dim, 0, config.hidden_dims, config.num_diffusion_steps
             )
 
-    def diffusion_losses(self, x0: Tensor, n_evaluations: int = 1) -> Tensor:
-        """Per-sample L_diff, (B,); each of the `n_evaluations` equal blocks draws its own
+    def diffusion_inputs(
+        self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1
+    ) -> tuple[Tensor, None, Tensor]:
+        """x0 of the batch, no condition; each of the `n_evaluations` equal blocks draws its own
         antithetic timesteps."""
-        block = x0.shape[0] // n_evaluations
-        t = torch.cat([self.schedule.antithetic_timesteps(block, x0.device) for _ in range(n_evaluations)])
-        return denoising_loss(self.denoiser, self.schedule, x0, t=t)
-
-    def logits_normalized(self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1) -> Tensor:
-        n = obs_n.shape[0]
-        if (n // n_evaluations) % 2:
-            # Antithetic timesteps need even blocks: evaluate one padded block instead.
-            pad = torch.cat([obs_n, obs_n[-1:]]), torch.cat([actions, actions[-1:]])
-            return self.logits_normalized(*pad)[:n]
         if self.is_image:
             x0 = stack_action_channels(obs_n, None if self.config.state_only else actions)
         else:
             x0 = self.model_input(obs_n, actions)
-        losses = self.diffusion_losses(x0, n_evaluations)
+        return x0, None, self.block_timesteps(x0.shape[0], n_evaluations, x0.device)
+
+    def logits_from_losses(self, losses: Tensor) -> Tensor:
         return exp_neg_logit(losses, self.config.min_loss)
+
+    def logits_grad(self, losses: Tensor, grad_logits: Tensor) -> Tensor:
+        return grad_logits * exp_neg_logit_grad(losses, self.config.min_loss)

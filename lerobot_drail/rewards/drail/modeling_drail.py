@@ -5,13 +5,13 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP, denoising_loss
-from lerobot_drail.rewards.base import AdversarialRewardModel
+from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP
+from lerobot_drail.rewards.diffusion_discriminator import DiffusionRewardModel
 from lerobot_drail.rewards.drail.configuration_drail import DrailConfig
 from lerobot_drail.vision import UNetDenoiser, stack_action_channels
 
 
-class DrailRewardModel(AdversarialRewardModel):
+class DrailRewardModel(DiffusionRewardModel):
     """logit = L_diff(s, a, c-) - L_diff(s, a, c+), so D = sigmoid(logit) and the reward
     log D - log(1 - D) equals the logit. L+ and L- are separate evaluations with their own
     timesteps and noise, drawn fresh on every call (the reward is stochastic).
@@ -34,25 +34,25 @@ class DrailRewardModel(AdversarialRewardModel):
                 config.input_dim, config.label_dim, config.hidden_dims, config.num_diffusion_steps
             )
 
-    def diffusion_losses(self, x0: Tensor, labels: Tensor, n_evaluations: int) -> Tensor:
-        """Per-sample denoising loss under the given label vectors, (B,). The batch is split into
-        `n_evaluations` equal blocks, each with its own antithetic timesteps."""
-        block = x0.shape[0] // n_evaluations
-        t = torch.cat([self.schedule.antithetic_timesteps(block, x0.device) for _ in range(n_evaluations)])
-        return denoising_loss(self.denoiser, self.schedule, x0, labels, t=t)
-
-    def logits_normalized(self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1) -> Tensor:
+    def diffusion_inputs(
+        self, obs_n: Tensor, actions: Tensor, n_evaluations: int
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """One pass for L+ and L-: x0 stacked twice, under c+ then c-, so 2 * n_evaluations
+        independent blocks, each with its own antithetic timesteps."""
         n = obs_n.shape[0]
-        if (n // n_evaluations) % 2:
-            # Antithetic timesteps need even blocks: evaluate one padded block instead.
-            pad = torch.cat([obs_n, obs_n[-1:]]), torch.cat([actions, actions[-1:]])
-            return self.logits_normalized(*pad)[:n]
         if self.is_image:
             x0 = stack_action_channels(obs_n, None if self.config.state_only else actions)
             ones = torch.ones(n, dtype=torch.long, device=x0.device)  # class ids: c+ = 1, c- = 0
         else:
             x0 = self.model_input(obs_n, actions)
             ones = x0.new_ones(n, self.config.label_dim)
-        # One forward pass: [x0 | c+] then [x0 | c-], 2 * n_evaluations independent blocks.
-        losses = self.diffusion_losses(torch.cat([x0, x0]), torch.cat([ones, ones * 0]), 2 * n_evaluations)
+        x0, labels = torch.cat([x0, x0]), torch.cat([ones, ones * 0])
+        return x0, labels, self.block_timesteps(2 * n, 2 * n_evaluations, x0.device)
+
+    def logits_from_losses(self, losses: Tensor) -> Tensor:
+        """L- - L+ from the losses of [x0 | c+] then [x0 | c-]."""
+        n = losses.shape[0] // 2
         return losses[n:] - losses[:n]
+
+    def logits_grad(self, losses: Tensor, grad_logits: Tensor) -> Tensor:
+        return torch.cat([-grad_logits, grad_logits])
