@@ -50,6 +50,18 @@ def _expert(n: int = 200, seed: int = 8) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.randn(n, 6, generator=generator) + 1.0, torch.randn(n, 2, generator=generator)
 
 
+@pytest.mark.parametrize(("n", "n_blocks"), [(512, 4), (256, 2), (8, 1), (12, 2)])
+def test_block_timesteps_are_the_per_block_draws(n, n_blocks):
+    model = make_model("drail")
+    torch.manual_seed(0)
+    ours = model.block_timesteps(n, n_blocks, torch.device("cpu"))
+    rng = torch.get_rng_state()
+    torch.manual_seed(0)
+    blocks = [model.schedule.antithetic_timesteps(n // n_blocks) for _ in range(n_blocks)]
+    assert torch.equal(ours, torch.cat(blocks))
+    assert torch.equal(torch.get_rng_state(), rng)
+
+
 @pytest.mark.parametrize("kind", sorted(CONFIGS))
 def test_fused_grads_equal_autograd(kind):
     model = make_model(kind)

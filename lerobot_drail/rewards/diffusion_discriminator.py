@@ -49,9 +49,15 @@ class DiffusionRewardModel(AdversarialRewardModel):
         raise NotImplementedError
 
     def block_timesteps(self, n: int, n_blocks: int, device: torch.device) -> Tensor:
-        """Timesteps of `n_blocks` equal blocks of n samples in all, each its own antithetic draw."""
+        """Timesteps of `n_blocks` equal blocks of n samples in all, each its own antithetic draw
+        (`DiffusionSchedule.antithetic_timesteps`)."""
         block = n // n_blocks
-        return torch.cat([self.schedule.antithetic_timesteps(block, device) for _ in range(n_blocks)])
+        if torch.device(device).type != "cpu" or block % 2:
+            return torch.cat([self.schedule.antithetic_timesteps(block, device) for _ in range(n_blocks)])
+        # On the CPU one (n_blocks, block / 2) draw is the n_blocks draws of block / 2 in a row.
+        last = self.schedule.num_steps - 1
+        first = torch.randint(0, self.schedule.num_steps, (n_blocks, block // 2), device=device)
+        return torch.cat([first, last - first], dim=1).flatten()
 
     def logits_normalized(self, obs_n: Tensor, actions: Tensor, n_evaluations: int = 1) -> Tensor:
         n = obs_n.shape[0]
