@@ -127,8 +127,9 @@ class TrainConfig:
     torch_threads: int = 1
     # torch.compile the PPO minibatch step (the fused step where `ppo.fused_update` applies,
     # i.e. state policies, else the loss) and, with discriminator_step "auto", the fused
-    # discriminator step. Faster updates after tens of seconds of compilation; needs a C++
-    # compiler. Off by default.
+    # discriminator step. Faster updates after tens of seconds of compilation (20-60 s on a
+    # 2-core machine, less with torch.compile's on-disk cache); needs a C++ compiler. Off by
+    # default.
     compile: bool = False
     # How the discriminator of DRAIL and DiffAIL on vector observations is updated (and its
     # rewards relabelled): "fused" (a hand-written backward of the denoiser instead of autograd;

@@ -76,8 +76,8 @@ class DiffusionRewardModel(AdversarialRewardModel):
 
     @torch.no_grad()
     def fused_reward_normalized(self, obs_n: Tensor, actions: Tensor) -> Tensor:
-        """`reward_normalized` through the MLP denoiser's chunked forward: the same draws and,
-        row by row, the same arithmetic, with the activations kept in cache."""
+        """`reward_normalized` through the MLP denoiser's chunked forward (`forward_chunked`): the
+        same draws and the same quantities, with the activations kept in cache."""
         n = obs_n.shape[0]
         if n % 2:
             pad = torch.cat([obs_n, obs_n[-1:]]), torch.cat([actions, actions[-1:]])
@@ -97,8 +97,9 @@ class FusedDiscriminatorStep:
     `TimeEmbeddedMLP.backward_cached`, the head by `logits_grad` and `bce_loss_grad`). With
     `compile`, that deterministic part is `torch.compile`d (inductor fuses its elementwise
     work; the first step compiles, tens of seconds, and needs a C++ compiler: where compiling
-    fails, the step warns once and goes on uncompiled). The optimizer must hold only the denoiser's parameters (as `make_optimizer`
-    builds it); a fused Adam steps through `optim.fused_adam_step` (the same kernel)."""
+    fails, the step warns once and goes on uncompiled). The optimizer must hold only the
+    denoiser's parameters (as `make_optimizer` builds it); a fused Adam steps through
+    `optim.fused_adam_step` (the same kernel), any other optimizer through `step()`."""
 
     def __init__(self, model: DiffusionRewardModel, optimizer: torch.optim.Optimizer, compile: bool = False):
         if not model.supports_fused_step:

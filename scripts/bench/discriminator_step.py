@@ -24,7 +24,9 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
@@ -74,8 +76,16 @@ def main() -> None:
     ap.add_argument(
         "--threads", type=int, default=1, help="torch intra-op threads (the trainer's torch_threads)"
     )
+    ap.add_argument(
+        "--warm-compile-cache",
+        action="store_true",
+        help="reuse torch.compile's on-disk cache (default: a fresh one, so the compile time is a first run's)",
+    )
     ap.add_argument("--out", default="results/discriminator_step_speed")
     args = ap.parse_args()
+    fresh_cache = None if args.warm_compile_cache else tempfile.mkdtemp(prefix="inductor_bench_")
+    if fresh_cache:
+        os.environ["TORCHINDUCTOR_CACHE_DIR"] = fresh_cache
     torch.set_num_threads(args.threads)
     load_before = os.getloadavg()
     generator = torch.Generator().manual_seed(0)
@@ -166,7 +176,9 @@ def main() -> None:
         "python scripts/bench/discriminator_step.py "
         f"--methods {' '.join(args.methods)} --kinds {' '.join(args.kinds)} --rounds {args.rounds} "
         f"--iterations {args.iterations} --relabels {args.relabels} --warmup {args.warmup} "
-        f"--expert-size {args.expert_size} --threads {args.threads} --out {args.out}"
+        f"--expert-size {args.expert_size} --threads {args.threads}"
+        + (" --warm-compile-cache" if args.warm_compile_cache else "")
+        + f" --out {args.out}"
     )
     cores = os.cpu_count() or 1
     busy = max(load_before[0], load_after[0]) > 0.5 * cores
@@ -206,12 +218,16 @@ def main() -> None:
             f"{s['batch_size']} expert + {s['batch_size']} agent, rollout {s['rollout'][0]} envs x "
             f"{s['rollout'][1]} steps: {s['steps_per_iteration']} minibatch steps per iteration"
             + (
-                f"; compiling took {compile_s[method]:.0f} s (the first iteration)"
+                f"; the compiled kind's first iteration (compiling, "
+                f"{'warm' if args.warm_compile_cache else 'empty'} torch.compile cache) took {compile_s[method]:.0f} s"
                 if method in compile_s
                 else ""
             )
         )
     lines += [
+        "",
+        "The relabel has two paths only: autograd's `reward_normalized` and the fused chunked forward "
+        "(`fused_reward_normalized`, which the fused and the compiled kinds both use).",
         "",
         f"Medians over {args.rounds} rounds of {args.iterations} iterations (discriminator) and "
         f"{args.relabels} passes (relabel) per kind; warm-up {args.warmup} iterations per kind.",
@@ -234,6 +250,8 @@ def main() -> None:
     payload = {"command": command, "machine": machine, "setup": setup, "compile_s": compile_s, "rows": rows}
     out.with_suffix(".json").write_text(json.dumps(payload, indent=2) + "\n")
     print("\n".join(lines))
+    if fresh_cache:
+        shutil.rmtree(fresh_cache, ignore_errors=True)
 
 
 if __name__ == "__main__":
