@@ -135,7 +135,8 @@ class TrainConfig:
     # rewards relabelled): "fused" (a hand-written backward of the denoiser instead of autograd;
     # the same random draws, the same results to float rounding), "compiled" (that step
     # torch.compiled), "autograd" (the plain autograd step), or "auto" = "compiled" with
-    # `compile`, else "fused". Other reward models (GAIL, WAIL, images) always use autograd.
+    # `compile`, else "fused". Other reward models (GAIL, WAIL, images) and other devices than
+    # the CPU always use autograd.
     discriminator_step: str = "auto"
     progress: bool = True
     tensorboard: bool = False

@@ -215,6 +215,12 @@ def test_kinds_and_selection():
     assert not isinstance(discriminator_step(image, image.make_optimizer(), "fused"), FusedDiscriminatorStep)
     with pytest.raises(ValueError, match="image"):
         FusedDiscriminatorStep(image, image.make_optimizer())
+    # So do models whose parameters are not float32 CPU tensors (a GPU run).
+    double = make_model("drail").double()
+    assert not double.supports_fused_step
+    assert not isinstance(
+        discriminator_step(double, double.make_optimizer(), "fused"), FusedDiscriminatorStep
+    )
     # "auto" follows `compile`; other values are refused.
     assert resolve_discriminator_step(TrainConfig()) == "fused"
     assert resolve_discriminator_step(TrainConfig(compile=True)) == "compiled"

@@ -71,8 +71,17 @@ class DiffusionRewardModel(AdversarialRewardModel):
     @property
     def supports_fused_step(self) -> bool:
         """Whether `FusedDiscriminatorStep` and `fused_reward_normalized` apply: the MLP denoiser
-        (the image U-Net keeps autograd)."""
-        return isinstance(self.denoiser, TimeEmbeddedMLP)
+        (the image U-Net keeps autograd) with float32 CPU parameters and no gradient hooks
+        (autograd never sees them; other devices were not measured, so they keep autograd)."""
+        if not isinstance(self.denoiser, TimeEmbeddedMLP):
+            return False
+        return all(
+            p.dtype == torch.float32
+            and p.device.type == "cpu"
+            and not p._backward_hooks
+            and not getattr(p, "_post_accumulate_grad_hooks", None)
+            for p in self.denoiser.parameters()
+        )
 
     @torch.no_grad()
     def fused_reward_normalized(self, obs_n: Tensor, actions: Tensor) -> Tensor:
@@ -103,7 +112,10 @@ class FusedDiscriminatorStep:
 
     def __init__(self, model: DiffusionRewardModel, optimizer: torch.optim.Optimizer, compile: bool = False):
         if not model.supports_fused_step:
-            raise ValueError(f"{type(model).__name__} has no fused discriminator step (image denoiser)")
+            raise ValueError(
+                f"{type(model).__name__} has no fused discriminator step "
+                "(it needs the MLP denoiser with float32 CPU parameters, not an image one)"
+            )
         params = list(model.denoiser.parameters())
         ours = {id(p) for p in params}
         if any(id(p) not in ours for group in optimizer.param_groups for p in group["params"]):
