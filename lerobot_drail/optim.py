@@ -65,11 +65,11 @@ def fused_adam_step(optimizer: torch.optim.Optimizer) -> None:
     else (another optimizer, options the kernel call here does not pass, a parameter without a
     gradient or without state yet) goes through `optimizer.step()`."""
     groups = _fused_adam_groups(optimizer)
-    if groups is None:
+    hooks = _step_hooks(optimizer)
+    if groups is None or hooks is None:
         optimizer.step()
         return
-    pre_hooks = [*_global_pre_hooks().values(), *optimizer._optimizer_step_pre_hooks.values()]
-    post_hooks = [*optimizer._optimizer_step_post_hooks.values(), *_global_post_hooks().values()]
+    pre_hooks, post_hooks = hooks
     for hook in pre_hooks:
         if hook(optimizer, (), {}) is not None:  # a hook that rewrites step()'s arguments
             raise RuntimeError("fused_adam_step does not support step pre-hooks that return arguments")
@@ -134,13 +134,15 @@ def _fused_adam_groups(optimizer: torch.optim.Optimizer) -> list | None:
 _UNSUPPORTED_OPTIONS = ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
 
 
-def _global_pre_hooks() -> dict:
+def _step_hooks(optimizer: torch.optim.Optimizer) -> tuple[list, list] | None:
+    """The step pre- and post-hooks in `Optimizer.step`'s order (global pre, own pre; own post,
+    global post), or None where torch keeps them elsewhere than this was written for."""
     from torch.optim import optimizer as optimizer_module
 
-    return optimizer_module._global_optimizer_pre_hooks
-
-
-def _global_post_hooks() -> dict:
-    from torch.optim import optimizer as optimizer_module
-
-    return optimizer_module._global_optimizer_post_hooks
+    global_pre = getattr(optimizer_module, "_global_optimizer_pre_hooks", None)
+    global_post = getattr(optimizer_module, "_global_optimizer_post_hooks", None)
+    own_pre = getattr(optimizer, "_optimizer_step_pre_hooks", None)
+    own_post = getattr(optimizer, "_optimizer_step_post_hooks", None)
+    if any(not isinstance(hooks, dict) for hooks in (global_pre, global_post, own_pre, own_post)):
+        return None
+    return [*global_pre.values(), *own_pre.values()], [*own_post.values(), *global_post.values()]
