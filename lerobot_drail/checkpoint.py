@@ -170,9 +170,7 @@ def _write_checkpoint(
     training_state.mkdir()
     save_optimizer_state(optimizers, training_state)
     save_rng_state(training_state)
-    save_file(
-        {k: v.contiguous() for k, v in tensors.items()}, str(training_state / LOOP_TENSORS)
-    )
+    save_file({k: v.contiguous() for k, v in tensors.items()}, str(training_state / LOOP_TENSORS))
     (training_state / LOOP_STATE).write_text(json.dumps(state))
 
 

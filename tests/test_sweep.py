@@ -162,7 +162,7 @@ def test_axis_arguments(tmp_path, capsys):
 
     path = tmp_path / "lr.yaml"
     path.write_text(
-        f"""output_dir: {tmp_path / 'out'}
+        f"""output_dir: {tmp_path / "out"}
 grids:
   - tasks: [maze]
     methods: [drail]
@@ -207,7 +207,14 @@ def test_report_reads_the_committed_comparison():
     assert bc["iqm"] == pytest.approx(185 / 3)  # 3 seeds: the IQM is the mean
     assert bc["paper"] == [61.6, 3.98]
     assert {c["method"] for c in summary["cells"]} == {
-        "untrained", "bc", "diffusion_mlp", "gail", "gail_gp", "wail", "diffail", "drail"
+        "untrained",
+        "bc",
+        "diffusion_mlp",
+        "gail",
+        "gail_gp",
+        "wail",
+        "diffail",
+        "drail",
     }
     untrained = next(c for c in summary["cells"] if c["method"] == "untrained")
     assert untrained["final_per_seed"] == {1: 6.0, 2: 12.0, 3: 17.0}  # its untrained_per_seed
@@ -217,7 +224,9 @@ def test_summary_of_an_axis_study_by_hand():
     from lerobot_drail.sweep.report import RunResult, markdown
 
     def run(task: str, seed: int, final: float | None, value: float = 0.25) -> RunResult:
-        return RunResult(task, "drail", seed, "coverage" if task == "maze" else "noise", value, "success", final)
+        return RunResult(
+            task, "drail", seed, "coverage" if task == "maze" else "noise", value, "success", final
+        )
 
     results = [run("maze", 1, 80.0), run("maze", 2, 90.0), run("maze", 3, None)]
     results += [run("fetch_push", 1, 20.0, 0.25), run("fetch_push", 2, 40.0, 0.25)]

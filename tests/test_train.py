@@ -268,7 +268,9 @@ def test_budget_short_of_whole_iterations_says_what_it_trains(caplog):
     hp = PPOHyperparameters(n_envs=32, n_steps=128)
     with caplog.at_level(logging.WARNING):
         assert iterations_for(1000, hp) == 1
-    assert "32 x 128 = 4096 env steps" in caplog.text and "training 4096 env steps (1 iteration)" in caplog.text
+    assert (
+        "32 x 128 = 4096 env steps" in caplog.text and "training 4096 env steps (1 iteration)" in caplog.text
+    )
     caplog.clear()
     with caplog.at_level(logging.WARNING):
         assert iterations_for(3 * 4096, hp) == 3

@@ -177,9 +177,7 @@ def add_episode(dataset: Any, task: TaskSpec, episode: Episode) -> None:
     for t in range(len(episode)):
         last = t == len(episode) - 1
         extra = (
-            {NEXT_OBS_KEY: episode.next_obs[t], TRUNCATED: episode.truncated[t : t + 1]}
-            if transition
-            else {}
+            {NEXT_OBS_KEY: episode.next_obs[t], TRUNCATED: episode.truncated[t : t + 1]} if transition else {}
         )
         dataset.add_frame(
             {

@@ -56,8 +56,14 @@ def _sweep(cfg: SweepConfig) -> None:
     sweep_dir.mkdir(parents=True, exist_ok=True)
     manifest = {
         "runs": [
-            {"task": r.task, "method": r.method, "seed": r.seed, "axis": r.axis, "value": r.value,
-             "folder": str(r.folder.relative_to(sweep_dir))}
+            {
+                "task": r.task,
+                "method": r.method,
+                "seed": r.seed,
+                "axis": r.axis,
+                "value": r.value,
+                "folder": str(r.folder.relative_to(sweep_dir)),
+            }
             for r in runs
         ]
     }

@@ -32,7 +32,9 @@ class AxisSettings:
     name: str | None = None  # the folder / report label; default: the field's last part
     field: str | None = None
     values: list[float] = dataclasses.field(default_factory=list)
-    task_values: dict[str, list[float]] = dataclasses.field(default_factory=dict)  # per task, instead of values
+    task_values: dict[str, list[float]] = dataclasses.field(
+        default_factory=dict
+    )  # per task, instead of values
     scale: bool = False
     also: dict[str, str] = dataclasses.field(default_factory=dict)
     convert: list[str] = dataclasses.field(default_factory=list)
@@ -223,9 +225,10 @@ def expand(cfg: SweepConfig, sweep_dir: Path, root: Path = Path(".")) -> list[Ru
                 if not config_path.is_file():
                     raise FileNotFoundError(f"no config {config_path} for task {task}, method {method}")
                 config = yaml.safe_load(config_path.read_text()) or {}
-                online = config.get("reward_model", "absent") is not None or config.get("policy", {}).get(
-                    "type"
-                ) == "ppo"
+                online = (
+                    config.get("reward_model", "absent") is not None
+                    or config.get("policy", {}).get("type") == "ppo"
+                )
                 base = [*cfg.overrides, *(cfg.online_overrides if online else cfg.offline_overrides)]
                 base += grid.overrides
                 values = grid.axis.values_for(task) if grid.axis is not None else [None]

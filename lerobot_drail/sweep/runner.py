@@ -96,7 +96,9 @@ def run_all(
         while pending and len(in_flight) < concurrency:
             run = pending.pop(0)
             state = run_state(run.folder)
-            ref = task.remote(run.command(state), str(run.folder), str(log_path(run)), state is RunState.NEW, cwd)
+            ref = task.remote(
+                run.command(state), str(run.folder), str(log_path(run)), state is RunState.NEW, cwd
+            )
             in_flight[ref] = (run, time.monotonic())
         ready, _ = ray.wait(list(in_flight), num_returns=1)
         run, _ = in_flight.pop(ready[0])

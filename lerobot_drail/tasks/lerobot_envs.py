@@ -120,7 +120,9 @@ class CanonicalObservation(AgentPosObservation):
     def _probe_frame_shape(self) -> tuple[int, int, int]:
         """The render size, from one frame (after a seeded reset: some envs render only then)."""
         if self.env.render_mode != "rgb_array":
-            raise ValueError("LeRobot's simulator envs need render_mode='rgb_array' (for lerobot-eval's videos)")
+            raise ValueError(
+                "LeRobot's simulator envs need render_mode='rgb_array' (for lerobot-eval's videos)"
+            )
         self.env.reset(seed=0)
         return tuple(np.asarray(self.env.render()).shape)
 
