@@ -31,7 +31,7 @@ def in_repo(monkeypatch):
     monkeypatch.chdir(REPO)
 
 
-def sweep_file(path: Path, dataset: Path, out: Path, drail_steps: int = 8192) -> Path:
+def sweep_file(path: Path, dataset: Path, out: Path, drail_steps: int = 65536) -> Path:
     """Two tiny Maze runs: BC (one epoch) and DRAIL (a checkpoint every 1024 env steps)."""
     path.write_text(
         f"""output_dir: {out}
