@@ -84,20 +84,23 @@ def run_us(env: BatchedEnv, actions: np.ndarray) -> tuple[float, int]:
     return elapsed / (actions.shape[0] * actions.shape[1]) * 1e6, ends
 
 
-def bare_us(envs: list[TaskEnv], sim: Sim, actions: np.ndarray) -> float:
+def bare_us(
+    envs: list[TaskEnv], sim: Sim, actions: np.ndarray, clock: Callable[[], float] = process_time
+) -> float:
+    """`clock` us per env step of the bare `mj_step` loop over freshly reset `envs`."""
     pairs = []
     for i, env in enumerate(envs):
         env.reset(seed=i)
         pairs.append(sim.model_data(env))
     actions = actions.astype(np.float64)
-    start = process_time()
+    start = clock()
     for batch in actions:
         for (model, data), action in zip(pairs, batch, strict=True):
             sim.control(model, data, action)
             mujoco.mj_step(model, data, nstep=sim.substeps)
             if sim.rne:
                 mujoco.mj_rnePostConstraint(model, data)
-    return (process_time() - start) / (actions.shape[0] * actions.shape[1]) * 1e6
+    return (clock() - start) / (actions.shape[0] * actions.shape[1]) * 1e6
 
 
 def overhead_us(make: Callable[[], BatchedEnv], actions: np.ndarray) -> float:

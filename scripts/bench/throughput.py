@@ -37,7 +37,7 @@ import draccus
 import mujoco
 import numpy as np
 import torch
-from batched_env import SIMS, cpu_model
+from batched_env import SIMS, bare_us, cpu_model
 
 import lerobot_drail  # noqa: F401
 from lerobot_drail.configs import TrainConfig
@@ -67,20 +67,9 @@ def bare_rate(task: TaskSpec, n_envs: int, steps: int, rng: np.random.Generator)
     sim = SIMS.get(task.name)
     if sim is None:
         return None
-    pairs = []
-    for i in range(n_envs):
-        env = task.build_env()
-        env.reset(seed=i)
-        pairs.append(sim.model_data(env))
+    envs = [task.build_env() for _ in range(n_envs)]
     actions = rng.uniform(-1, 1, (steps, n_envs, task.action_dim))
-    start = time.perf_counter()
-    for batch in actions:
-        for (model, data), action in zip(pairs, batch, strict=True):
-            sim.control(model, data, action)
-            mujoco.mj_step(model, data, nstep=sim.substeps)
-            if sim.rne:
-                mujoco.mj_rnePostConstraint(model, data)
-    return steps * n_envs / (time.perf_counter() - start)
+    return 1e6 / bare_us(envs, sim, actions, clock=time.perf_counter)
 
 
 def bench_task(name: str, args: argparse.Namespace) -> dict[str, Any]:
