@@ -1,12 +1,12 @@
 # Maze on the original's protocol at 5M env steps: DRAIL, DiffAIL, GAIL and BC (its config's
 # epochs), 3 seeds, coverage-0.5 demonstrations (lerobot-drail-convert --task=maze), training
-# and evaluation on all 26 cells, an evaluation every 500k env steps, the compiled PPO loss.
-# 12 runs, 2 at once (Maze DRAIL trained at 3.2k env steps/s per core before the lean Maze env,
-# results/throughput_maze_compiled.md: about 26 min per 5M-step run on an idle core).
+# and evaluation on all 26 cells, an evaluation every 500k env steps, the compiled PPO and discriminator steps.
+# 12 runs, 2 at once (Maze DRAIL trains at about 5.3k env steps/s on one core, results/throughput.md:
+# about 16 min per 5M-step DRAIL run on an idle core).
 #   lerobot-drail-convert --task=maze
 #   lerobot-drail-sweep --config_path=configs/sweeps/maze_faithful.yaml
 #   lerobot-drail-report outputs/sweeps/maze_faithful --out=results/maze_faithful
-# The paper's budget (25M) for DRAIL and GAIL: configs/sweeps/main.yaml with --seeds='[1]'.
+# The paper's budget (25M) for DRAIL and GAIL, seed 1: configs/sweeps/maze_faithful_25m.yaml.
 output_dir: outputs/sweeps/maze_faithful
 max_concurrent: 2
 online_overrides: [--total_env_steps=5000000, --eval.every_env_steps=500000, --save_every_env_steps=250000, --compile=true]
