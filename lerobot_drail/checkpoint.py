@@ -298,6 +298,7 @@ RESUMABLE_CHANGES = (
     "discriminator_step",
     "tensorboard",
     "torch_threads",
+    "env_threads",
     "ppo.fused_update",
     "dataset.root",
     "policy.device",

@@ -125,6 +125,9 @@ class TrainConfig:
     init_from: str | None = None
     save_every_env_steps: int = 1_000_000
     torch_threads: int = 1
+    # Threads stepping the training envs (contiguous groups of envs in parallel; MuJoCo releases
+    # the GIL while it steps). The same results for any value; pays on the MuJoCo tasks.
+    env_threads: int = 1
     # torch.compile the PPO minibatch step (the fused step where `ppo.fused_update` applies,
     # i.e. state policies, else the loss) and, with discriminator_step "auto", the fused
     # discriminator step. Faster updates after tens of seconds of compilation (20-60 s on a
@@ -158,6 +161,8 @@ class TrainConfig:
             )
         if self.torch_threads <= 0:
             raise ValueError(f"torch_threads must be positive, got {self.torch_threads}")
+        if self.env_threads <= 0:
+            raise ValueError(f"env_threads must be positive, got {self.env_threads}")
         if self.epochs is not None and self.epochs <= 0:
             raise ValueError(f"epochs must be positive, got {self.epochs}")
         if self.batch_size <= 0:

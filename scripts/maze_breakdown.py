@@ -7,6 +7,12 @@ in their goal cells (at the dataset's coverage), and by the shortest cell-path l
 
     python scripts/maze_breakdown.py outputs/main/maze_drail/eval/eval_info.json --coverage 0.5 \
         --out results/main_job_maze_breakdown
+
+Given several evaluations, or a sweep folder (every finished Maze run's final evaluation,
+`<sweep>/maze/<method>/[<axis>/]seed<k>/checkpoints/last/eval_info.json`), it writes one table:
+each run's overall and per-group success, and each method's mean over its runs.
+
+    python scripts/maze_breakdown.py outputs/sweeps/maze_faithful --out results/maze_faithful_breakdown
 """
 
 from __future__ import annotations
@@ -94,18 +100,120 @@ def markdown(result: dict, source: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def sweep_evaluations(folder: Path) -> list[Path]:
+    """The final evaluation of each finished Maze run of a sweep folder, in path order: its
+    `checkpoints/last/eval_info.json`, or in a reduced run folder its latest checkpoint's."""
+    found = []
+    for checkpoints in sorted((folder / "maze").glob("**/seed*/checkpoints")):
+        last = checkpoints / "last" / "eval_info.json"
+        if last.is_file():
+            found.append(last)
+            continue
+        steps = sorted(p for p in checkpoints.glob("*/eval_info.json") if p.parent.name.isdigit())
+        if steps:
+            found.append(steps[-1])
+    return found
+
+
+def run_label(path: Path) -> str:
+    """`<method>[/<axis>]/seed<k>` of a sweep run's evaluation, else the path."""
+    parts = path.parts
+    if "checkpoints" in parts and "maze" in parts:
+        start = len(parts) - parts[::-1].index("maze")
+        return "/".join(parts[start : parts.index("checkpoints", start)])
+    return str(path)
+
+
+def table_markdown(results: list[tuple[str, dict]], source: str) -> str:
+    """One row per run and one per method (mean over its runs) of overall and per-group success."""
+    groups = list(results[0][1]["by_demonstrated_cells"])
+
+    def cell(value: float | None) -> str:
+        return "n/a" if value is None else f"{value:.1f}"
+
+    def mean(values: list[float | None]) -> float | None:
+        known = [v for v in values if v is not None]
+        return sum(known) / len(known) if known else None
+
+    header = "| run | episodes | overall | " + " | ".join(groups) + " |"
+    lines = [
+        f"# Maze success breakdown: `{source}`",
+        "",
+        f"Success (%) of each run's final evaluation, overall and by whether the episode's start and "
+        f"goal lie in the demonstrations' start and goal cells (coverage {results[0][1]['coverage']}); "
+        "in brackets, the episodes of each group in the first run (every run is evaluated on the same "
+        "seeds, so on the same episodes).",
+        "",
+        header,
+        "|---|---:|---:|" + "---:|" * len(groups),
+    ]
+    first = results[0][1]["by_demonstrated_cells"]
+    lines[-2] = "| run | episodes | overall | " + " | ".join(f"{g} ({first[g]['n']})" for g in groups) + " |"
+    for label, result in results:
+        row = [cell(result["by_demonstrated_cells"][g]["pc_success"]) for g in groups]
+        lines.append(
+            f"| {label} | {result['overall']['n']} | {cell(result['overall']['pc_success'])} | "
+            + " | ".join(row)
+            + " |"
+        )
+    methods: dict[str, list[dict]] = {}
+    for label, result in results:
+        methods.setdefault(label.split("/seed")[0], []).append(result)
+    lines += ["", "Mean over each method's runs:", "", header.replace("| run |", "| method | runs |")]
+    lines[-1] = "| method | runs | overall | " + " | ".join(groups) + " |"
+    lines.append("|---|---:|---:|" + "---:|" * len(groups))
+    for method, runs in methods.items():
+        row = [cell(mean([r["by_demonstrated_cells"][g]["pc_success"] for r in runs])) for g in groups]
+        lines.append(
+            f"| {method} | {len(runs)} | {cell(mean([r['overall']['pc_success'] for r in runs]))} | "
+            + " | ".join(row)
+            + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("eval_info", type=Path, help="eval_info.json of a Maze evaluation")
+    ap.add_argument(
+        "eval_info", type=Path, nargs="+", help="eval_info.json of Maze evaluations, or a sweep folder"
+    )
     ap.add_argument("--coverage", type=float, default=0.5, help="the demonstrations' coverage")
     ap.add_argument("--out", type=Path, default=None, help="write <out>.md and <out>.json")
     args = ap.parse_args()
-    try:
-        eval_info = json.loads(args.eval_info.read_text())
-        result = breakdown(episode_cells(eval_info), args.coverage)
-    except (OSError, ValueError, KeyError) as e:
-        print(f"error: {args.eval_info}: {e}", file=sys.stderr)
-        sys.exit(2)
+    paths: list[Path] = []
+    for path in args.eval_info:
+        if path.is_dir():
+            found = sweep_evaluations(path)
+            if not found:
+                print(
+                    f"error: {path}: no finished Maze run (<run>/checkpoints/*/eval_info.json)",
+                    file=sys.stderr,
+                )
+                sys.exit(2)
+            paths += found
+        else:
+            paths.append(path)
+    results = []
+    for path in paths:
+        try:
+            results.append(
+                (run_label(path), breakdown(episode_cells(json.loads(path.read_text())), args.coverage))
+            )
+        except (OSError, ValueError, KeyError) as e:
+            print(f"error: {path}: {e}", file=sys.stderr)
+            sys.exit(2)
+    if len(results) > 1 or args.eval_info[0].is_dir():
+        source = " ".join(str(p) for p in args.eval_info)
+        text = table_markdown(results, source)
+        payload = {"source": source, "runs": [{"run": label, **result} for label, result in results]}
+        print(text, end="")
+        if args.out is not None:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.with_suffix(".json").write_text(json.dumps(payload, indent=2))
+            args.out.with_suffix(".md").write_text(text)
+        return
+    result = results[0][1]
+    args.eval_info = paths[0]
     text = markdown(result, str(args.eval_info))
     print(text, end="")
     if args.out is not None:

@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 
@@ -213,7 +215,7 @@ def test_restore_while_touching_a_wall_is_exact():
             assert np.array_equal(data_a.qpos, data_b.qpos) and np.array_equal(data_a.qvel, data_b.qvel)
 
 
-def test_breakdown_rebuilds_each_episode_from_its_seed():
+def test_breakdown_rebuilds_each_episode_from_its_seed(tmp_path):
     import importlib.util
     from pathlib import Path
 
@@ -247,6 +249,24 @@ def test_breakdown_rebuilds_each_episode_from_its_seed():
     assert by_path["1-3"]["pc_success"] < 10
     assert all(g["pc_success"] in (0.0, None) for k, g in by_path.items() if k in ("4-6", "7-9", "10+"))
     assert "| neither demonstrated |" in maze_breakdown.markdown(result, "eval_info.json")
+    # A sweep folder: each finished run's final evaluation (`last`, or a reduced folder's latest
+    # checkpoint), one row per run and one per method.
+    sweep = tmp_path / "sweep"
+    for folder in (
+        "drail/seed1/checkpoints/000000100",
+        "drail/seed2/checkpoints/last",
+        "gail/seed1/checkpoints/last",
+    ):
+        (sweep / "maze" / folder).mkdir(parents=True)
+        (sweep / "maze" / folder / "eval_info.json").write_text(json.dumps(info))
+    (sweep / "maze" / "bc" / "seed1" / "checkpoints" / "000000100").mkdir(parents=True)  # unfinished
+    paths = maze_breakdown.sweep_evaluations(sweep)
+    labels = [maze_breakdown.run_label(p) for p in paths]
+    assert labels == ["drail/seed1", "drail/seed2", "gail/seed1"]
+    table = maze_breakdown.table_markdown([(label, result) for label in labels], str(sweep))
+    overall = f"{result['overall']['pc_success']:.1f}"
+    assert f"| drail/seed2 | 80 | {overall} |" in table and f"| drail | 2 | {overall} |" in table
+    assert f"| gail | 1 | {overall} |" in table
 
 
 def _greedy_actions(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:

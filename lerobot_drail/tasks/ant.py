@@ -224,8 +224,8 @@ class AntReachBatchedEnv(BatchedEnv):
     those of `BatchedEnv` (tested over whole episodes).
     """
 
-    def __init__(self, envs: list[TaskEnv]):
-        super().__init__(envs)
+    def __init__(self, envs: list[TaskEnv], threads: int = 1):
+        super().__init__(envs, threads)
         self.ant_envs: list[AntReachEnv] = [env.unwrapped for env in envs]
         if not all(isinstance(env, AntReachEnv) for env in self.ant_envs):
             raise TypeError("AntReachBatchedEnv runs AntReachEnvs only")
@@ -256,7 +256,9 @@ class AntReachBatchedEnv(BatchedEnv):
         space = self.single_action_space
         actions = np.clip(np.asarray(actions, dtype=np.float64), space.low, space.high)
         qpos, qvel, cfrc, goal = self._qpos, self._qvel, self._cfrc, self._goal
-        for i, (env, model, data) in enumerate(zip(self.ant_envs, self._models, self._datas, strict=True)):
+
+        def advance(i: int) -> None:
+            env, model, data = self.ant_envs[i], self._models[i], self._datas[i]
             goal[i] = env.goal
             self._found[i] = env.found_goal
             self._xy_before[i] = self._qposs[i][:2]
@@ -268,6 +270,8 @@ class AntReachBatchedEnv(BatchedEnv):
             qpos[i] = self._qposs[i]
             qvel[i] = self._qvels[i]
             cfrc[i] = self._cfrcs[i]
+
+        self._each_env(advance)
         before = np.hypot(goal[:, 0] - self._xy_before[:, 0], goal[:, 1] - self._xy_before[:, 1])
         after = np.hypot(goal[:, 0] - qpos[:, 0], goal[:, 1] - qpos[:, 1])
         first_success = ~self._found & (after < SUCCESS_DISTANCE)

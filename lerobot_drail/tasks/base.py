@@ -3,6 +3,8 @@ vector or uint8 image observations), and a synchronous batched runner over sever
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -125,19 +127,42 @@ class BatchedEnv:
     """Steps N task envs in one process; a finished env is reset in the same step.
 
     A thin, allocation-light replacement for gymnasium's SyncVectorEnv (no per-step info
-    dictionaries), with `get_state`/`set_state` so training can resume mid-episode.
+    dictionaries), with `get_state`/`set_state` so training can resume mid-episode. With
+    `threads` > 1 the envs are stepped in that many contiguous groups in parallel (the same
+    results; it pays where the simulator releases the GIL, as MuJoCo does).
     Observations are stacked as `[num_envs, *obs_shape]` in the observation space's dtype.
     """
 
-    def __init__(self, envs: list[TaskEnv]):
+    def __init__(self, envs: list[TaskEnv], threads: int = 1):
         if not envs:
             raise ValueError("BatchedEnv needs at least one env")
+        if threads < 1:
+            raise ValueError(f"threads must be positive, got {threads}")
         self.envs = envs
         self.num_envs = len(envs)
         self.single_observation_space = envs[0].observation_space
         self.single_action_space = envs[0].action_space
         space = self.single_observation_space
         self._obs = np.zeros((self.num_envs, *space.shape), dtype=space.dtype)
+        # Contiguous groups of envs; the calling thread steps the first, a pool the others.
+        self.threads = min(threads, self.num_envs)
+        bounds = np.linspace(0, self.num_envs, self.threads + 1).round().astype(int).tolist()
+        self._groups = [range(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+        self._pool = ThreadPoolExecutor(self.threads - 1) if self.threads > 1 else None
+
+    def _each_env(self, advance: Callable[[int], None]) -> None:
+        """`advance(i)` for every env `i`, in order, or with `threads` > 1 one group of envs per
+        thread. MuJoCo releases the GIL while it steps, so the groups' simulations run in
+        parallel; `advance` must touch only env `i`'s simulation and rows, so the results do
+        not depend on the number of threads."""
+        if self._pool is None:
+            for i in range(self.num_envs):
+                advance(i)
+            return
+        futures = [self._pool.submit(_advance_group, advance, group) for group in self._groups[1:]]
+        _advance_group(advance, self._groups[0])
+        for future in futures:
+            future.result()
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         for i, env in enumerate(self.envs):
@@ -151,13 +176,17 @@ class BatchedEnv:
         truncated = np.zeros(n, dtype=bool)
         success = np.zeros(n, dtype=bool)
         final_obs = np.empty_like(self._obs)
-        for i, env in enumerate(self.envs):
+
+        def advance(i: int) -> None:
+            env = self.envs[i]
             obs, reward[i], terminated[i], truncated[i], info = env.step(actions[i])
             success[i] = info["is_success"]
             final_obs[i] = obs
             if terminated[i] or truncated[i]:
                 obs, _ = env.reset()
             self._obs[i] = obs
+
+        self._each_env(advance)
         return BatchStep(self._obs.copy(), reward, terminated, truncated, success, final_obs)
 
     def _end_episodes(self, obs: np.ndarray, terminated: np.ndarray) -> np.ndarray:
@@ -186,5 +215,13 @@ class BatchedEnv:
         return self._obs.copy()
 
     def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
         for env in self.envs:
             env.close()
+
+
+def _advance_group(advance: Callable[[int], None], group: range) -> None:
+    for i in group:
+        advance(i)

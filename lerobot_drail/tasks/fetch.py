@@ -209,8 +209,8 @@ class FetchBatchedEnv(BatchedEnv):
     bit those of `BatchedEnv` (tested over whole episodes).
     """
 
-    def __init__(self, envs: list[TaskEnv]):
-        super().__init__(envs)
+    def __init__(self, envs: list[TaskEnv], threads: int = 1):
+        super().__init__(envs, threads)
         self.fetch_envs: list[FetchTaskEnv] = [env.unwrapped for env in envs]
         first = self.fetch_envs[0]
         if not isinstance(first, FetchTaskEnv) or any(type(e) is not type(first) for e in self.fetch_envs):
@@ -261,7 +261,9 @@ class FetchBatchedEnv(BatchedEnv):
             self._fingers,
             self._goal,
         )
-        for i, (env, model, data) in enumerate(zip(self.fetch_envs, self._models, self._datas, strict=True)):
+
+        def advance(i: int) -> None:
+            env, model, data = self.fetch_envs[i], self._models[i], self._datas[i]
             qpos = data.qpos
             for j, adr in enumerate(self._ctrl_adr):
                 data.ctrl[j] = grippers[i] if adr < 0 else qpos[adr] + grippers[i]
@@ -278,6 +280,8 @@ class FetchBatchedEnv(BatchedEnv):
             xmat[i] = data.site_xmat[self._object_site]
             fingers[i] = qpos[self._finger_adr]
             goal[i] = env.fetch.goal
+
+        self._each_env(advance)
         diff = obj - goal
         for i in range(self.num_envs):
             self._sq_dist[i] = diff[i].dot(diff[i])

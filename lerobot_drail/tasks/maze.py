@@ -268,8 +268,8 @@ class MazeBatchedEnv(BatchedEnv):
     Results are bit for bit those of `BatchedEnv` (tested over whole episodes).
     """
 
-    def __init__(self, envs: list[TaskEnv]):
-        super().__init__(envs)
+    def __init__(self, envs: list[TaskEnv], threads: int = 1):
+        super().__init__(envs, threads)
         self.maze_envs: list[MazeEnv] = [env.unwrapped for env in envs]
         if not all(isinstance(env, MazeEnv) for env in self.maze_envs):
             raise TypeError("MazeBatchedEnv runs MazeEnvs only")
@@ -281,13 +281,17 @@ class MazeBatchedEnv(BatchedEnv):
         space = self.single_action_space
         actions = np.clip(np.asarray(actions, dtype=np.float64), space.low, space.high)
         state = self._state
-        for i, (model, data) in enumerate(zip(self._models, self._datas, strict=True)):
+
+        def advance(i: int) -> None:
+            data = self._datas[i]
             np.clip(data.qvel, -5.0, 5.0, out=data.qvel)
             data.ctrl[:] = actions[i]
-            mujoco.mj_step(model, data)
+            mujoco.mj_step(self._models[i], data)
             state[i, :2] = data.qpos
             state[i, 2:4] = data.qvel
             state[i, 4:] = self.maze_envs[i].maze_env.goal
+
+        self._each_env(advance)
         # The env's distance is `np.linalg.norm` of one vector, the square root of a BLAS dot
         # product; numpy's row-wise norm sums the squares in another order (last-bit differences).
         diff = state[:, :2] - state[:, 4:]

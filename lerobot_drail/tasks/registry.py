@@ -68,7 +68,7 @@ class TaskSpec:
     image_shape: tuple[int, int, int] | None = None
     # A faster drop-in for `BatchedEnv` over this task's envs (same results, bit for bit), used by
     # the trainer; None: the generic `BatchedEnv`.
-    batched_env: Callable[[list[TaskEnv]], BatchedEnv] | None = None
+    batched_env: Callable[..., BatchedEnv] | None = None
 
     @property
     def is_image(self) -> bool:
@@ -108,10 +108,10 @@ class TaskSpec:
         extra = {} if render_mode is None else {"render_mode": render_mode}
         return self.make_env(**extra, **self.env_options(options, record))
 
-    def make_batched_env(self, num_envs: int, **options: Any) -> BatchedEnv:
-        """`num_envs` training envs (`build_env(options)`) stepped together."""
+    def make_batched_env(self, num_envs: int, threads: int = 1, **options: Any) -> BatchedEnv:
+        """`num_envs` training envs (`build_env(options)`) stepped together, on `threads` threads."""
         envs = [self.build_env(options) for _ in range(num_envs)]
-        return (self.batched_env or BatchedEnv)(envs)
+        return (self.batched_env or BatchedEnv)(envs, threads=threads)
 
 
 _TASKS: dict[str, TaskSpec] = {}

@@ -85,8 +85,8 @@ class WalkerBatchedEnv(BatchedEnv):
     (tested over whole episodes); after a step, the envs' `cacc` / `cfrc_*` are stale.
     """
 
-    def __init__(self, envs: list[TaskEnv]):
-        super().__init__(envs)
+    def __init__(self, envs: list[TaskEnv], threads: int = 1):
+        super().__init__(envs, threads)
         walkers = [env.unwrapped for env in envs]
         if not all(isinstance(env, WalkerEnv) for env in walkers):
             raise TypeError("WalkerBatchedEnv runs WalkerEnvs only")
@@ -125,12 +125,15 @@ class WalkerBatchedEnv(BatchedEnv):
         space = self.single_action_space
         actions = np.clip(np.asarray(actions, dtype=np.float64), space.low, space.high)
         qpos, qvel, x_before, frame_skip = self._qpos, self._qvel, self._x_before, self._frame_skip
-        for i, (model, data) in enumerate(zip(self._models, self._datas, strict=True)):
+
+        def advance(i: int) -> None:
             x_before[i] = self._qposs[i][0]
             self._ctrls[i][:] = actions[i]
-            mujoco.mj_step(model, data, nstep=frame_skip)
+            mujoco.mj_step(self._models[i], self._datas[i], nstep=frame_skip)
             qpos[i] = self._qposs[i]
             qvel[i] = self._qvels[i]
+
+        self._each_env(advance)
         # gymnasium's reward: (forward_weight v + healthy * healthy_reward) - ctrl_weight |a|^2.
         w = self._walker
         x_velocity = (qpos[:, 0] - x_before) / self._dt

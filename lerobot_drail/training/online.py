@@ -232,7 +232,7 @@ class OnlineLoop(TrainingLoop):
                 self.expert, obs=self.expert.obs.to(device), actions=self.expert.actions.to(device)
             )
         self.policy, self.reward_model = configure_models(cfg, task)
-        self.envs = task.make_batched_env(hp.n_envs, **cfg.env_options)
+        self.envs = task.make_batched_env(hp.n_envs, threads=cfg.env_threads, **cfg.env_options)
         self.collector = RolloutCollector(self.envs, self.policy, hp.n_steps, seed=cfg.seed)
         self.policy_optimizer = build_optimizer(
             self.policy.get_optim_params(), cfg.policy.get_optimizer_preset()

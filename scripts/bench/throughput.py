@@ -3,7 +3,8 @@ steps, and training (an adversarial method + PPO, or PPO on the env reward for a
 `reward_model: null`), with the per-phase split of an iteration.
 
 For each task, rounds interleave three wall-clock measurements on the same process and thread
-settings as `lerobot-drail-train` (`torch_threads` of the config):
+settings as `lerobot-drail-train` (`torch_threads` and `env_threads` of the config, or each of
+`--threads`, interleaved in the same rounds):
 - bare simulator: `mj_step` of the task's substeps (+ `mj_rnePostConstraint` where the
   observation reads contact forces) with the controls set, for the same number of envs, no
   observation and no resets (MuJoCo tasks only; `scripts/bench/batched_env.py` defines them);
@@ -16,6 +17,7 @@ config's default dataset.
 
     python scripts/bench/throughput.py --task all --data_dir outputs/datasets --out results/throughput
     python scripts/bench/throughput.py --task maze --rounds 5 --iterations 8 --out results/throughput_maze
+    python scripts/bench/throughput.py --task ant_reach,fetch_push --threads 1,1/2,2 --out results/throughput_threads
     python scripts/bench/throughput.py --task walker --config configs/walker/expert_ppo.yaml \\
         --out results/throughput_walker_ppo -- --compile=true
 """
@@ -72,27 +74,43 @@ def bare_rate(task: TaskSpec, n_envs: int, steps: int, rng: np.random.Generator)
     return 1e6 / bare_us(envs, sim, actions, clock=time.perf_counter)
 
 
-def bench_task(name: str, args: argparse.Namespace) -> dict[str, Any]:
+def _setting(name: str, args: argparse.Namespace, threads: tuple[int, int] | None) -> dict[str, Any]:
+    """A task's training loop and batched env at one thread setting (None: the config's)."""
     task = get_task(name)
     config = args.config or f"configs/{name}/{args.method}.yaml"
     overrides = [f"--task={name}", *TASK_OVERRIDES.get(name, []), *args.overrides]
     if args.data_dir is not None:
         root = Path(args.data_dir) / f"{name}_expert"
         overrides += [f"--dataset.root={root}", f"--dataset.repo_id=lerobot_drail/{name}_expert"]
+    if threads is not None:
+        overrides += [f"--torch_threads={threads[0]}", f"--env_threads={threads[1]}"]
     cfg = draccus.parse(TrainConfig, config_path=config, args=overrides)
     cfg.resolve_paths()
     cfg.seed = 0
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(0)
-    hp = cfg.ppo
+    loop = OnlineLoop(cfg, task)
+    envs = task.make_batched_env(cfg.ppo.n_envs, threads=cfg.env_threads, **cfg.env_options)
+    envs.reset(seed=1)
+    loop.iteration()  # warm-up: first-call allocations, compilation where enabled
+    return {
+        "task": task,
+        "cfg": cfg,
+        "config": config,
+        "overrides": overrides[1:],
+        "loop": loop,
+        "envs": envs,
+    }
+
+
+def bench_task(name: str, args: argparse.Namespace) -> list[dict[str, Any]]:
+    """One result per thread setting, measured in interleaved rounds."""
+    settings = [_setting(name, args, t) for t in (args.threads or [None])]
     iterations = args.iterations or ITERATIONS.get(name, 4)
     rng = np.random.default_rng(0)
-    loop = OnlineLoop(cfg, task)
-    envs = task.make_batched_env(hp.n_envs, **cfg.env_options)
-    envs.reset(seed=1)
-    env_steps = max(hp.n_steps, 2048 // hp.n_envs)
+    rounds: list[list[dict[str, Any]]] = [[] for _ in settings]
 
-    def train_round() -> dict[str, float]:
+    def train_round(loop: OnlineLoop, hp: Any) -> dict[str, float]:
         phases = dict.fromkeys(PHASES, 0.0)
         start = time.perf_counter()
         for _ in range(iterations):
@@ -104,41 +122,68 @@ def bench_task(name: str, args: argparse.Namespace) -> dict[str, Any]:
             **phases,
         }
 
-    loop.iteration()  # warm-up: first-call allocations, compilation where enabled
-    rounds = []
     for r in range(args.rounds):
-        row = {"env_steps_per_s": env_rate(envs, env_steps, rng)}
-        row["bare_steps_per_s"] = bare_rate(task, hp.n_envs, env_steps, rng)
-        row |= train_round()
-        rounds.append(row)
-        print(
-            f"{name} round {r}: bare {row['bare_steps_per_s'] or float('nan'):.0f}/s, env "
-            f"{row['env_steps_per_s']:.0f}/s, training {row['training_steps_per_s']:.0f}/s",
-            flush=True,
+        for setting, setting_rounds in zip(settings, rounds, strict=True):
+            cfg, envs = setting["cfg"], setting["envs"]
+            hp = cfg.ppo
+            torch.set_num_threads(cfg.torch_threads)
+            env_steps = max(hp.n_steps, 2048 // hp.n_envs)
+            row = {"env_steps_per_s": env_rate(envs, env_steps, rng)}
+            row["bare_steps_per_s"] = bare_rate(setting["task"], hp.n_envs, env_steps, rng)
+            row |= train_round(setting["loop"], hp)
+            setting_rounds.append(row)
+            print(
+                f"{name} ({cfg.torch_threads}/{cfg.env_threads} threads) round {r}: bare "
+                f"{row['bare_steps_per_s'] or float('nan'):.0f}/s, env {row['env_steps_per_s']:.0f}/s, "
+                f"training {row['training_steps_per_s']:.0f}/s",
+                flush=True,
+            )
+    results = []
+    for setting, setting_rounds in zip(settings, rounds, strict=True):
+        setting["loop"].close()
+        setting["envs"].close()
+        cfg = setting["cfg"]
+        med = {
+            k: (None if setting_rounds[0][k] is None else statistics.median(r[k] for r in setting_rounds))
+            for k in setting_rounds[0]
+        }
+        results.append(
+            {
+                "task": name,
+                "method": cfg.method,
+                "config": setting["config"],
+                "overrides": setting["overrides"],
+                "n_envs": cfg.ppo.n_envs,
+                "n_steps": cfg.ppo.n_steps,
+                "iterations_per_round": iterations,
+                "torch_threads": cfg.torch_threads,
+                "env_threads": cfg.env_threads,
+                "rounds": setting_rounds,
+                "median": med,
+                "training_vs_env": med["training_steps_per_s"] / med["env_steps_per_s"],
+                "training_vs_bare": None
+                if med["bare_steps_per_s"] is None
+                else med["training_steps_per_s"] / med["bare_steps_per_s"],
+                # Against the first setting's training and env rates in the same rounds.
+                "training_vs_first": med["training_steps_per_s"]
+                / results[0]["median"]["training_steps_per_s"]
+                if results
+                else None,
+                "training_vs_first_env": med["training_steps_per_s"] / results[0]["median"]["env_steps_per_s"]
+                if results
+                else None,
+            }
         )
-    loop.close()
-    envs.close()
-    med = {k: (None if rounds[0][k] is None else statistics.median(r[k] for r in rounds)) for k in rounds[0]}
-    return {
-        "task": name,
-        "method": cfg.method,
-        "config": config,
-        "overrides": overrides[1:],
-        "n_envs": hp.n_envs,
-        "n_steps": hp.n_steps,
-        "iterations_per_round": iterations,
-        "torch_threads": cfg.torch_threads,
-        "rounds": rounds,
-        "median": med,
-        "training_vs_env": med["training_steps_per_s"] / med["env_steps_per_s"],
-        "training_vs_bare": None
-        if med["bare_steps_per_s"] is None
-        else med["training_steps_per_s"] / med["bare_steps_per_s"],
-    }
+    return results
 
 
 def _rate(value: float | None) -> str:
     return "-" if value is None else f"{value:,.0f}"
+
+
+def _threads(res: dict[str, Any]) -> str:
+    """torch / env threads of a result."""
+    return f"{res['torch_threads']} / {res['env_threads']}"
 
 
 def _ratio(value: float | None) -> str:
@@ -163,33 +208,51 @@ def write_report(results: list[dict[str, Any]], args: argparse.Namespace, out: P
         "env with random actions, resets included; training: whole iterations of the config "
         "(rollout + discriminator + relabel + PPO).",
         "",
-        "| task | method | envs x steps | bare sim | env | training | training / env | training / bare |",
-        "|---|---|---|---:|---:|---:|---:|---:|",
+        "| task | method | envs x steps | threads | bare sim | env | training | training / env "
+        "| training / bare |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|",
     ]
     for res in results:
         med = res["median"]
         lines.append(
-            f"| {res['task']} | {res['method']} | {res['n_envs']} x {res['n_steps']} | "
+            f"| {res['task']} | {res['method']} | {res['n_envs']} x {res['n_steps']} | {_threads(res)} | "
             f"{_rate(med['bare_steps_per_s'])} | {_rate(med['env_steps_per_s'])} | "
             f"{_rate(med['training_steps_per_s'])} | {_ratio(res['training_vs_env'])} | "
             f"{_ratio(res['training_vs_bare'])} |"
         )
+    compared = [res for res in results if res["training_vs_first"] is not None]
+    if compared:
+        lines += [
+            "",
+            "Against the task's first thread setting, same rounds (training rate / its training rate, "
+            "and / its env rate):",
+            "",
+            "| task | threads | training / first's training | training / first's env |",
+            "|---|---|---:|---:|",
+        ]
+        lines += [
+            f"| {res['task']} | {_threads(res)} | {res['training_vs_first']:.2f}x | "
+            f"{_ratio(res['training_vs_first_env'])} |"
+            for res in compared
+        ]
     lines += [
         "",
         "Seconds per iteration, by phase (share of the iteration):",
         "",
-        "| task | " + " | ".join(PHASES) + " |",
-        "|---|" + "---:|" * len(PHASES),
+        "| task | threads | " + " | ".join(PHASES) + " |",
+        "|---|---|" + "---:|" * len(PHASES),
     ]
     for res in results:
         med = res["median"]
         total = sum(med[k] for k in PHASES)
         lines.append(
-            f"| {res['task']} | " + " | ".join(f"{med[k]:.3f} ({med[k] / total:.0%})" for k in PHASES) + " |"
+            f"| {res['task']} | {_threads(res)} | "
+            + " | ".join(f"{med[k]:.3f} ({med[k] / total:.0%})" for k in PHASES)
+            + " |"
         )
     notes = [
         f"- {res['task']}: {' '.join(res['overrides'])}; {res['iterations_per_round']} iteration(s) per round, "
-        f"{res['torch_threads']} torch thread(s)"
+        f"{res['torch_threads']} torch thread(s), {res['env_threads']} env thread(s)"
         for res in results
     ]
     lines += ["", "Settings per task (config overrides of the measurement):", "", *notes]
@@ -202,6 +265,17 @@ def write_report(results: list[dict[str, Any]], args: argparse.Namespace, out: P
     return lines
 
 
+def parse_threads(text: str) -> list[tuple[int, int]]:
+    """`--threads`: "1,1/2,2" -> [(1, 1), (1, 2), (2, 2)] as (torch threads, env threads)."""
+    settings = []
+    for item in text.split(","):
+        parts = [int(p) for p in item.split("/")]
+        if len(parts) not in (1, 2) or min(parts) <= 0:
+            raise argparse.ArgumentTypeError(f"not a thread setting: {item!r} (T or T/E, positive)")
+        settings.append((parts[0], parts[-1]))
+    return settings
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="all", help="a task name, several separated by commas, or 'all'")
@@ -211,6 +285,13 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument(
         "--iterations", type=int, default=None, help="training iterations per round (per-task default)"
+    )
+    ap.add_argument(
+        "--threads",
+        type=parse_threads,
+        default=None,
+        help="thread settings to compare in the same rounds, comma-separated, each T (torch_threads = "
+        "env_threads = T) or T/E (torch_threads T, env_threads E), e.g. 1,1/2,2 (default: the config's)",
     )
     ap.add_argument("--out", type=Path, default=Path("results/throughput"))
     ap.add_argument("overrides", nargs="*", help="lerobot-drail-train overrides for every task, after --")
@@ -225,7 +306,7 @@ def main() -> None:
         ap.error("--config needs a single --task")
     if args.rounds <= 0:
         ap.error("--rounds must be positive")
-    results = [bench_task(name, args) for name in names]
+    results = [res for name in names for res in bench_task(name, args)]
     print("\n".join(write_report(results, args, args.out)))
 
 
