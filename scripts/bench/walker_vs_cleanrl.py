@@ -206,8 +206,10 @@ class Child:
             "steps_per_s": iterations * steps_per_iteration / wall,
             "steps_per_cpu_s": iterations * steps_per_iteration / cpu,
         }
-        if lines[0][2]:
-            row["phases_s"] = {k: statistics.mean(p[k] for *_, p in lines) for k in lines[0][2]}
+        # The first iteration after a resume spans the time the process was held stopped.
+        clean = [p for *_, p in lines[1:] if p]
+        if clean:
+            row["phases_s"] = {k: statistics.mean(p[k] for p in clean) for k in clean[0]}
         return row
 
     def close(self) -> None:
@@ -241,22 +243,29 @@ def machine() -> dict[str, Any]:
 DIFFERENCES = [
     "Networks: ours two separate 2 x 256 tanh MLPs (policy and value), state-independent log-std "
     "initialised at -0.5; CleanRL two separate 2 x 64 tanh MLPs, log-std initialised at 0 (the "
-    "`w256` variant, where measured, widens CleanRL's hidden layers to 256, nothing else).",
-    "Envs: ours the package's batched Walker2d-v5 runner (one Python object stepping 16 MuJoCo "
-    "models, observation normalisation with running statistics in the collector, reward scaling "
-    "by the running return std after the rollout); CleanRL gymnasium's SyncVectorEnv of 16 "
-    "`gym.make('Walker2d-v5')` envs, each wrapped in FlattenObservation, RecordEpisodeStatistics, "
-    "ClipAction, NormalizeObservation, TransformObservation (clip 10), NormalizeReward and "
-    "TransformReward (clip 10), with gymnasium 1.x's next-step autoreset (one extra `step` call "
-    "per episode end that returns the reset observation).",
+    "`cleanrl_w256` variant widens CleanRL's four hidden layers to 256 and changes nothing else).",
+    "Envs: ours the package's batched Walker2d-v5 runner (one object stepping 16 MuJoCo models: "
+    "`mj_step` x 4 per env, observations, rewards and terminations in numpy for the batch, no "
+    "`mj_rnePostConstraint`, bit for bit gymnasium's results); CleanRL gymnasium's SyncVectorEnv "
+    "of 16 `gym.make('Walker2d-v5')` envs, each wrapped in FlattenObservation, "
+    "RecordEpisodeStatistics, ClipAction, NormalizeObservation, TransformObservation (clip 10), "
+    "NormalizeReward and TransformReward (clip 10), with gymnasium 1.x's next-step autoreset (one "
+    "extra `step` call per episode end that returns the reset observation).",
+    "Normalisation: ours one running observation mean/std shared by the 16 envs, updated and applied "
+    "in the collector (clip 10), and the rewards divided by the running std of the discounted "
+    "return once per rollout (clip 10); CleanRL per-env running statistics in the wrappers, every "
+    "step.",
+    "Returns: ours bootstraps time-limit truncations with V(final observation) (a value forward "
+    "for the truncated envs) and normalises the advantages once over the 4096-step batch; CleanRL "
+    "treats truncation as termination and normalises the advantages per minibatch.",
     "PPO update: ours the fused minibatch step (`ppo.fused_update`: hand-written forward, backward, "
     "gradient clip and Adam on flat buffers), not compiled; CleanRL autograd through "
-    "`torch.distributions.Normal`, `clip_grad_norm_` and `torch.optim.Adam`, plus a `.item()` per "
-    "minibatch and tensorboard scalars per iteration.",
+    "`torch.distributions.Normal`, `clip_grad_norm_` and `torch.optim.Adam`, a `.item()` per "
+    "minibatch and tensorboard scalars (an event file) every iteration.",
     "Same in both: 16 envs x 256 steps per iteration, 10 epochs x 16 minibatches of 256, lr 3e-4 "
     "linearly decayed over the same 20M-step budget, gamma 0.99, GAE 0.95, clip 0.2 (policy and "
-    "value), value coefficient 0.5, entropy coefficient 0, gradient norm clip 0.5, advantage "
-    "normalisation per minibatch, Adam eps 1e-5, seed 1, CPU, one torch thread.",
+    "value), value coefficient 0.5, entropy coefficient 0, gradient norm clip 0.5, Adam eps 1e-5, "
+    "seed 1, CPU, one torch thread.",
     "Gymnasium 1.x adaptation of the CleanRL copy: `TransformObservation` needs the observation "
     "space as its third argument in gymnasium 1.x, so the copy passes `env.observation_space` "
     "there; CleanRL pins gymnasium 0.29.1, which has no Walker2d-v5. Under gymnasium 1.x its "
@@ -322,7 +331,8 @@ def write_report(report: dict[str, Any], out: Path) -> None:
         total = sum(phases.values())
         lines += [
             "",
-            "Ours, seconds per iteration by phase (median over rounds of the per-run means): "
+            "Ours, seconds per iteration by phase (median over rounds of the per-run means of the "
+            "iterations after the first of each run, whose own clock spans the time it was held stopped): "
             + ", ".join(f"{k} {v:.3f} ({v / total:.0%})" for k, v in phases.items()),
         ]
     lines += ["", "Configuration differences:", "", *[f"- {d}" for d in report["differences"]]]
