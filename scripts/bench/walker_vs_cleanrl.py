@@ -87,7 +87,7 @@ def config_sizes(config: str) -> dict[str, Any]:
     }
 
 
-def run_ours_child(config: str, iterations: int, threads: int) -> None:
+def run_ours_child(config: str, iterations: int, threads: int, env_threads: int = 1) -> None:
     """Child mode: `OnlineLoop.iteration()` of the config, one `ITER <json>` line per iteration."""
     import logging
 
@@ -100,7 +100,8 @@ def run_ours_child(config: str, iterations: int, threads: int) -> None:
     from lerobot_drail.training.online import OnlineLoop
 
     logging.getLogger("lerobot_drail.training.online").setLevel(logging.ERROR)
-    cfg = draccus.parse(TrainConfig, config_path=str(REPO / config), args=[f"--torch_threads={threads}"])
+    args = [f"--torch_threads={threads}", f"--env_threads={env_threads}"]
+    cfg = draccus.parse(TrainConfig, config_path=str(REPO / config), args=args)
     cfg.resolve_paths()
     torch.set_num_threads(cfg.torch_threads)
     loop = OnlineLoop(cfg, get_task(cfg.task))
@@ -277,6 +278,11 @@ def _x(ratio: float | None) -> str:
     return "-" if ratio is None else f"{ratio:.2f}x"
 
 
+def _ours_threads(report: dict[str, Any]) -> str:
+    threads = report.get("ours_threads") or {"torch": report["torch_threads"], "env": 1}
+    return f"{threads['torch']} torch thread(s) and {threads['env']} env thread(s)"
+
+
 def write_report(report: dict[str, Any], out: Path) -> None:
     m = report["machine"]
     lines = [
@@ -286,7 +292,7 @@ def write_report(report: dict[str, Any], out: Path) -> None:
         "",
         f"Machine: {m['cpu']} ({m['arch']}), {m['cores']} cores, Python {m['python']}, torch {m['torch']}, "
         f"MuJoCo {m['mujoco']}, gymnasium {m['gymnasium']}; {report['torch_threads']} torch thread(s) per "
-        f"process; 1/5/15-minute load average {' '.join(f'{x:.2f}' for x in report['load_before'])} before, "
+        f"CleanRL process, ours {_ours_threads(report)}; 1/5/15-minute load average {' '.join(f'{x:.2f}' for x in report['load_before'])} before, "
         f"{' '.join(f'{x:.2f}' for x in report['load_after'])} after.",
         "",
         f"CleanRL: {report['cleanrl_source']}",
@@ -353,13 +359,27 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=4, help="timed PPO iterations per run")
     ap.add_argument("--warmup", type=int, default=1, help="untimed PPO iterations per run")
     ap.add_argument("--torch_threads", type=int, default=1)
+    ap.add_argument(
+        "--ours_threads",
+        default=None,
+        help="T/E: our trainer's torch_threads T and env_threads E (default: --torch_threads and 1 env "
+        "thread); CleanRL keeps --torch_threads",
+    )
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--ours_child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.warmup < 1 or args.iterations < 1 or args.rounds < 1:
         ap.error("--warmup, --iterations and --rounds must be positive")
+    ours_torch, ours_env = args.torch_threads, 1
+    if args.ours_threads is not None:
+        try:
+            ours_torch, ours_env = (int(p) for p in args.ours_threads.split("/"))
+        except ValueError:
+            ap.error(f"--ours_threads wants T/E, got {args.ours_threads!r}")
+        if min(ours_torch, ours_env) < 1:
+            ap.error("--ours_threads must be positive")
     if args.ours_child:
-        run_ours_child(args.config, args.warmup + args.rounds * args.iterations + 1, args.torch_threads)
+        run_ours_child(args.config, args.warmup + args.rounds * args.iterations + 1, ours_torch, ours_env)
         return
     if args.cleanrl_script is None:
         ap.error("--cleanrl_script is required")
@@ -386,9 +406,16 @@ def main() -> None:
                 str(args.warmup),
                 "--torch_threads",
                 threads,
+                "--ours_threads",
+                f"{ours_torch}/{ours_env}",
             ],
             "ITER ",
-            {**base_env, "PYTHONPATH": ours_path},
+            {
+                **base_env,
+                "OMP_NUM_THREADS": str(ours_torch),
+                "MKL_NUM_THREADS": str(ours_torch),
+                "PYTHONPATH": ours_path,
+            },
             REPO,
         )
     ]
@@ -438,6 +465,7 @@ def main() -> None:
         "command": "python " + " ".join(sys.argv),
         "machine": machine(),
         "torch_threads": args.torch_threads,
+        "ours_threads": {"torch": ours_torch, "env": ours_env},
         "load_before": load_before,
         "load_after": load_after,
         "warm_after_s": warm_after,
