@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export HF_HUB_OFFLINE=${HF_HUB_OFFLINE:-1} MUJOCO_GL=${MUJOCO_GL:-egl}
 BIN=.venv/bin
-STEPS=${STEPS:-2400000}
+STEPS=${STEPS:-2396160}  # 585 whole PPO iterations of 32 x 128 (about 2.4M)
 RUN=${RUN:-outputs/main/maze_drail}
 DATASET=${DATASET:-outputs/datasets/maze_expert}
 REPO_ID=${REPO_ID:-lerobot_drail/maze_drail}
