@@ -1,4 +1,5 @@
 import json
+import tempfile
 
 import numpy as np
 import pytest
@@ -307,3 +308,15 @@ def json_round_trip(value):
     import json
 
     return json.loads(json.dumps(value))
+
+
+def test_env_leaves_no_model_file_in_the_temp_folder(tmp_path, monkeypatch):
+    """gymnasium-robotics 1.4.2 writes each maze's model to `<tmp>/ant_maze<time>.xml` and keeps
+    it; the env removes it once MuJoCo has loaded it, and still runs."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    env = MazeEnv()
+    assert list(tmp_path.iterdir()) == []
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(env.action_space.sample())
+    env.close()

@@ -16,6 +16,9 @@ The start and goal distributions are those of the paper's original D4RL-based en
 
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 from collections import deque
 from typing import Any
 
@@ -95,6 +98,17 @@ def coverage_subsets(coverage: float) -> tuple[list[Cell], list[Cell]]:
     return starts, goals
 
 
+def remove_leaked_maze_xml(maze_env: PointMazeEnv) -> None:
+    """Delete the maze model file that gymnasium-robotics 1.4.2 writes straight into the temp
+    folder (`ant_maze<time>.xml`, one per env) and never removes. MuJoCo has read it by now.
+    Later releases keep it in a folder of their own and clean it up on `close`; that one is left
+    alone."""
+    path = getattr(maze_env, "tmp_xml_file_path", None)
+    if path and os.path.dirname(os.path.abspath(path)) == os.path.abspath(tempfile.gettempdir()):
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(path)
+
+
 class MazeEnv(TaskEnv):
     """Episodic PointMaze on the medium layout with the paper's protocol.
 
@@ -115,6 +129,7 @@ class MazeEnv(TaskEnv):
         self.maze_env = PointMazeEnv(
             maze_map=MEDIUM_MAZE, render_mode=render_mode, continuing_task=True, reset_target=False
         )
+        remove_leaked_maze_xml(self.maze_env)
         self.coverage = coverage
         self.terminate_on_success = terminate_on_success
         self.start_cells, self.goal_cells = coverage_subsets(coverage)
