@@ -23,6 +23,7 @@ from lerobot.utils.constants import OBS_IMAGE, OBS_STATE
 from torch import nn
 
 from lerobot_drail.eval_schema import build_eval_info, episode_record
+from lerobot_drail.nn import torch_threads
 from lerobot_drail.tasks.registry import TaskSpec
 
 # --- video -------------------------------------------------------------------------------------
@@ -132,9 +133,6 @@ def evaluate_policy(
     fps = int(envs[0].metadata.get("render_fps", task.fps))
     device = _policy_device(policy)
 
-    prev_threads = torch.get_num_threads()
-    if num_threads is not None:
-        torch.set_num_threads(num_threads)
     start = time.perf_counter()
     was_training = bool(getattr(policy, "training", False))
     if isinstance(policy, nn.Module):
@@ -165,7 +163,11 @@ def evaluate_policy(
 
         bar = tqdm(total=n_episodes, desc=f"eval {task.name}", unit="ep")
     try:
-        with torch.random.fork_rng(devices=_cuda_devices(device)), torch.inference_mode():
+        with (
+            torch_threads(num_threads),
+            torch.random.fork_rng(devices=_cuda_devices(device)),
+            torch.inference_mode(),
+        ):
             torch.manual_seed(seed)
             policy.reset()
             for i in range(n_envs):
@@ -203,7 +205,6 @@ def evaluate_policy(
             bar.close()
         if isinstance(policy, nn.Module):
             policy.train(was_training)
-        torch.set_num_threads(prev_threads)
 
     elapsed = time.perf_counter() - start
     finished.sort(key=lambda e: e.index)

@@ -307,3 +307,34 @@ def test_collector_resumes_exactly_from_its_state_dict():
         assert_same_rollout(expected, b.collect())
         assert_same_normalizer(policy_a, policy_b)
         assert a.episodes.pop() == b.episodes.pop()
+
+
+def test_collector_steps_with_one_torch_thread_and_restores_the_count():
+    """The rollout runs its torch ops on one intra-op thread (the env's threads keep the other
+    cores) and leaves the trainer's thread count as it found it, also when the env raises."""
+    envs = MAZE.make_batched_env(2, horizon=10)
+    collector = RolloutCollector(envs, make_policy((6,), 2, seed=1), n_steps=3, seed=0)
+    seen: list[int] = []
+    step = envs.step
+
+    def recording_step(actions: np.ndarray):
+        seen.append(torch.get_num_threads())
+        return step(actions)
+
+    envs.step = recording_step
+    previous = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        collector.collect()
+        assert seen == [1, 1, 1]
+        assert torch.get_num_threads() == 2
+
+        def failing_step(actions: np.ndarray):
+            raise RuntimeError("simulator failed")
+
+        envs.step = failing_step
+        with pytest.raises(RuntimeError, match="simulator failed"):
+            collector.collect()
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(previous)

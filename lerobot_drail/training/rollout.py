@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from lerobot_drail.nn import host_normalizer
+from lerobot_drail.nn import host_normalizer, torch_threads
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.tasks.base import BatchedEnv
 
@@ -179,8 +179,14 @@ class RolloutCollector:
             return {name: getattr(ro, name).numpy() for name in (*HOST_FIELDS, "obs", "actions")}
         return {name: np.zeros(getattr(ro, name).shape, dtype=np.float32) for name in HOST_FIELDS}
 
-    @torch.inference_mode()
     def collect(self) -> Rollout:
+        # The rollout's torch work is a few small ops per step. With more intra-op threads their
+        # workers spin after every op and take the core that the env's threads step on: with 2
+        # env threads, Walker's rollout took 0.68 s with 2 torch threads against 0.46 s with 1.
+        with torch_threads(1), torch.inference_mode():
+            return self._collect()
+
+    def _collect(self) -> Rollout:
         ro, envs, device, on_cpu = self.rollout, self.envs, self.device, self._on_cpu
         normalizer = host_normalizer(self.policy.obs_normalizer)
         sampler = self.policy.sampler()

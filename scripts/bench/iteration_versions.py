@@ -1,18 +1,22 @@
-"""CarRacing DRAIL training iterations of two code versions, in the same run.
+"""Training iterations of two code versions of one task's config, in the same run.
 
 Each measurement is a separate process running one version's package (its worktree first on
-`PYTHONPATH`, its own `configs/car_racing/drail.yaml`): it builds `OnlineLoop` with seed 0 on the
-same expert dataset and overrides, runs `--warmup` iterations (first-call allocations, the
-GroupNorm kernel's load), then times `--iterations` whole iterations (`OnlineLoop.iteration()`:
+`PYTHONPATH`, its own copy of the config, `configs/<task>/drail.yaml` unless `--config` names
+another): it builds `OnlineLoop` with seed 0 on the same expert dataset and overrides, runs
+`--warmup` iterations (first-call allocations, the GroupNorm kernel's load), then times
+`--iterations` whole iterations (`OnlineLoop.iteration()`:
 rollout, discriminator, relabel, PPO) and prints them as one JSON line. Rounds interleave the
 versions (the order alternates per round); the report gives every round, the medians, the
 per-phase split and the baseline / candidate ratio. With the same seed both versions draw the
 same numbers, so the first iteration's statistics (discriminator loss, mean reward) are listed to
-show that the versions compute the same training, to float rounding.
+show that the versions compute the same training, to float rounding. (This script was
+`car_racing_iteration.py` before it took other tasks; `--task` defaults to car_racing.)
 
-    python scripts/bench/car_racing_iteration.py --baseline /work/wt/old5ba1 \\
+    python scripts/bench/iteration_versions.py --baseline /work/wt/old5ba1 \\
         --data /work/bench_data/car_racing_expert --rounds 3 --out results/car_racing_iteration \\
         -- --ppo.n_envs=8 --ppo.n_steps=32 --ppo.n_minibatches=2
+    python scripts/bench/iteration_versions.py --task walker --config configs/walker/expert_ppo.yaml \\
+        --baseline <worktree> --data <walker_expert> -- --torch_threads=2 --env_threads=2
 """
 
 from __future__ import annotations
@@ -46,18 +50,16 @@ def worker(args: argparse.Namespace) -> None:
     from lerobot_drail.training.online import OnlineLoop
 
     logging.getLogger("lerobot_drail.training.online").setLevel(logging.ERROR)
-    overrides = [
-        "--task=car_racing",
-        f"--dataset.root={args.data}",
-        "--dataset.repo_id=lerobot_drail/car_racing_expert",
-        *args.overrides,
-    ]
-    cfg = draccus.parse(TrainConfig, config_path="configs/car_racing/drail.yaml", args=overrides)
+    overrides = [f"--task={args.task}"]
+    if args.data is not None:
+        overrides += [f"--dataset.root={args.data}", f"--dataset.repo_id=lerobot_drail/{args.task}_expert"]
+    overrides += args.overrides
+    cfg = draccus.parse(TrainConfig, config_path=config_path(args), args=overrides)
     cfg.resolve_paths()
     cfg.seed = 0
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(0)
-    loop = OnlineLoop(cfg, get_task("car_racing"))
+    loop = OnlineLoop(cfg, get_task(args.task))
     records = []
     for i in range(args.warmup + args.iterations):
         start = time.perf_counter()
@@ -72,7 +74,7 @@ def worker(args: argparse.Namespace) -> None:
         "lerobot_drail": str(Path(lerobot_drail.__file__).resolve().parent),
         "n_envs": cfg.ppo.n_envs,
         "n_steps": cfg.ppo.n_steps,
-        "n_expert": int(loop.expert.obs.shape[0]),
+        "n_expert": None if loop.expert is None else int(loop.expert.obs.shape[0]),
         "torch_threads": cfg.torch_threads,
         "first_iteration": first,
         "iterations": records,
@@ -83,13 +85,21 @@ def worker(args: argparse.Namespace) -> None:
 def run_worker(code: Path, args: argparse.Namespace) -> dict[str, Any]:
     """One measurement process of the version in worktree `code`."""
     env = {**os.environ, "PYTHONPATH": str(code)}
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--data", str(args.data)]
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker"]
+    cmd += ["--task", args.task, "--config", config_path(args)]
+    if args.data is not None:
+        cmd += ["--data", str(args.data)]
     cmd += ["--warmup", str(args.warmup), "--iterations", str(args.iterations), "--", *args.overrides]
     proc = subprocess.run(cmd, cwd=code, env=env, capture_output=True, text=True, check=False)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT ")]
     if proc.returncode != 0 or not lines:
         raise RuntimeError(f"worker in {code} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
     return json.loads(lines[-1].removeprefix("RESULT "))
+
+
+def config_path(args: argparse.Namespace) -> str:
+    """The config, relative to each version's worktree."""
+    return args.config or f"configs/{args.task}/drail.yaml"
 
 
 def per_iteration(result: dict[str, Any]) -> dict[str, float]:
@@ -110,7 +120,7 @@ def write_report(res: dict[str, Any], out: Path) -> list[str]:
     med = res["median"]
     settings = res["settings"]
     lines = [
-        "# CarRacing DRAIL: seconds per training iteration, two code versions in one run",
+        f"# {res['task']}: seconds per training iteration, two code versions in one run",
         "",
         f"Command: `{res['command']}`",
         "",
@@ -135,13 +145,17 @@ def write_report(res: dict[str, Any], out: Path) -> list[str]:
         total = sum(med[n][k] for k in PHASES)
         cells = " | ".join(f"{med[n][k]:.3f} ({med[n][k] / total:.0%})" for k in PHASES)
         lines.append(f"| {n} | {med[n]['wall_s']:.3f} | {cells} |")
-    ratios = " | ".join(f"{med['baseline'][k] / med['candidate'][k]:.2f}x" for k in PHASES)
+    ratios = " | ".join(
+        f"{med['baseline'][k] / med['candidate'][k]:.2f}x" if med["candidate"][k] > 0 else "-" for k in PHASES
+    )
     lines.append(f"| baseline / candidate | {res['ratio']:.2f}x | {ratios} |")
     lines += ["", "First iteration's statistics (seed 0, same draws), per version:", ""]
     lines += ["| version | " + " | ".join(STATS) + " |", "|---|" + "---:|" * len(STATS)]
     for n in names:
         first = res["rounds"][0][n]["first_iteration"]
-        lines.append(f"| {n} | " + " | ".join(f"{first[k]:.6g}" for k in STATS) + " |")
+        lines.append(
+            f"| {n} | " + " | ".join("-" if first[k] is None else f"{first[k]:.6g}" for k in STATS) + " |"
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     out.with_suffix(".json").write_text(json.dumps(res, indent=2) + "\n")
@@ -152,7 +166,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--baseline", type=Path, help="worktree of the baseline version")
     ap.add_argument("--candidate", type=Path, default=ROOT, help="worktree of the candidate (this one)")
-    ap.add_argument("--data", type=Path, required=True, help="the CarRacing expert dataset (LeRobot root)")
+    ap.add_argument("--task", default="car_racing")
+    ap.add_argument(
+        "--config", default=None, help="config path in each worktree (default configs/<task>/drail.yaml)"
+    )
+    ap.add_argument("--data", type=Path, default=None, help="the task's expert dataset (LeRobot root)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--warmup", type=int, default=1, help="untimed iterations per process")
     ap.add_argument("--iterations", type=int, default=1, help="timed iterations per process")
@@ -180,15 +198,21 @@ def main() -> None:
     }
     sample = rounds[0]["candidate"]["raw"]
     load = os.getloadavg()
+    expert = (
+        "no expert data"
+        if sample["n_expert"] is None
+        else f"{sample['n_expert']} expert transitions ({args.data})"
+    )
     import torch
 
     res = {
         "command": "python " + " ".join(sys.argv),
+        "task": args.task,
         "machine": f"{cpu_model()} ({platform.machine()}), {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, torch {torch.__version__}; 1-minute load average {load[0]:.2f} at the end",
-        "settings": f"configs/car_racing/drail.yaml with {' '.join(args.overrides) or 'no overrides'}, "
-        f"{sample['n_envs']} envs x {sample['n_steps']} steps, {sample['n_expert']} expert transitions "
-        f"({args.data}), {sample['torch_threads']} torch thread(s), seed 0; per process {args.warmup} "
+        "settings": f"{config_path(args)} with {' '.join(args.overrides) or 'no overrides'}, "
+        f"{sample['n_envs']} envs x {sample['n_steps']} steps, {expert}, "
+        f"{sample['torch_threads']} torch thread(s), seed 0; per process {args.warmup} "
         f"warm-up and {args.iterations} timed iteration(s); {args.rounds} interleaved rounds",
         "versions": {k: str(v) for k, v in versions.items()},
         "rounds": rounds,

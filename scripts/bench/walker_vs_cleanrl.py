@@ -266,7 +266,7 @@ DIFFERENCES = [
     "Same in both: 16 envs x 256 steps per iteration, 10 epochs x 16 minibatches of 256, lr 3e-4 "
     "linearly decayed over the same 20M-step budget, gamma 0.99, GAE 0.95, clip 0.2 (policy and "
     "value), value coefficient 0.5, entropy coefficient 0, gradient norm clip 0.5, Adam eps 1e-5, "
-    "seed 1, CPU, one torch thread.",
+    "seed 1, CPU (the thread counts are in the machine line above).",
     "Gymnasium 1.x adaptation of the CleanRL copy: `TransformObservation` needs the observation "
     "space as its third argument in gymnasium 1.x, so the copy passes `env.observation_space` "
     "there; CleanRL pins gymnasium 0.29.1, which has no Walker2d-v5. Under gymnasium 1.x its "
