@@ -1,7 +1,7 @@
 # Maze on the original's protocol at 5M env steps: DRAIL, DiffAIL, GAIL and BC (its config's
 # epochs), 3 seeds, coverage-0.5 demonstrations (lerobot-drail-convert --task=maze), training
 # and evaluation on all 26 cells, an evaluation every 500k env steps, the compiled PPO and discriminator steps.
-# 12 runs, 2 at once (Maze DRAIL trains at about 5.3k env steps/s on one core, results/throughput.md:
+# 12 runs, 2 at once (Maze DRAIL trains at about 5.3k env steps/s on one core, results/throughput_intel.md:
 # about 16 min per 5M-step DRAIL run on an idle core).
 #   lerobot-drail-convert --task=maze
 #   lerobot-drail-sweep --config_path=configs/sweeps/maze_faithful.yaml
