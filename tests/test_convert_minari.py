@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -28,9 +29,12 @@ def run_cli(argv, capsys) -> tuple[int, str, str]:
 
 @pytest.fixture
 def minari_store(tmp_path, monkeypatch) -> Path:
-    """An empty local Minari store for this test."""
+    """An empty local Minari store for this test, and a temp folder of its own: gymnasium-robotics'
+    mazes, which Minari also makes internally, leave their model files in the temp folder."""
     store = tmp_path / "minari"
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(store))
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
     return store
 
 
