@@ -32,8 +32,11 @@ log = logging.getLogger(__name__)
 
 _CPP_SOURCE = "group_norm_nhwc.cpp"  # in lerobot_drail/kernels/, shipped as package data
 _EXTENSION = "lerobot_drail_group_norm_nhwc_v5"
-# torch marks a build in progress with a plain `lock` file; a process killed while compiling
-# leaves it behind and every later build waits on it forever. A build takes under 3 minutes here.
+# torch before its advisory build lock marked a build in progress with a plain `lock` file
+# (`FileBaton`); a process killed while compiling left it behind and every later build waited on
+# it forever. A build takes under 3 minutes here. Later torch (2.14) holds an OS-level lock on
+# that file instead, which the kernel releases with its holder; the file stays after every build
+# and must not be removed (a process may hold the lock on it).
 STALE_LOCK_S = 600
 
 _lock = threading.Lock()
@@ -76,10 +79,12 @@ def _load():
 
 def _build_directory() -> Path:
     """The kernel's build folder under torch's extension root, freed of a stale build lock."""
-    from torch.utils.cpp_extension import get_default_build_root
+    from torch.utils import cpp_extension
 
-    folder = Path(get_default_build_root()) / "lerobot_drail" / _EXTENSION
+    folder = Path(cpp_extension.get_default_build_root()) / "lerobot_drail" / _EXTENSION
     folder.mkdir(parents=True, exist_ok=True)
+    if not hasattr(cpp_extension, "FileBaton"):  # an advisory lock: nothing goes stale
+        return folder
     lock = folder / "lock"
     try:
         age = time.time() - lock.stat().st_mtime

@@ -74,13 +74,20 @@ def test_fused_silu_is_accurate_over_a_wide_range():
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-4)
 
 
-def test_stale_build_lock_is_removed_and_a_fresh_one_kept(tmp_path, monkeypatch):
+@pytest.mark.parametrize("file_baton", [True, False], ids=["lock file (FileBaton)", "advisory lock"])
+def test_stale_build_lock_is_removed_and_a_fresh_one_kept(tmp_path, monkeypatch, file_baton):
+    """With torch's old `FileBaton` a `lock` file older than a build is left by a killed build and
+    removed; with its advisory lock (torch 2.14) the file stays after every build and is kept."""
     import os
     import time
 
     import torch.utils.cpp_extension as cpp_extension
 
     monkeypatch.setattr(cpp_extension, "get_default_build_root", lambda: str(tmp_path))
+    if file_baton:
+        monkeypatch.setattr(cpp_extension, "FileBaton", object, raising=False)
+    else:
+        monkeypatch.delattr(cpp_extension, "FileBaton", raising=False)
     folder = tmp_path / "lerobot_drail" / group_norm._EXTENSION
     folder.mkdir(parents=True)
     lock = folder / "lock"
@@ -88,4 +95,5 @@ def test_stale_build_lock_is_removed_and_a_fresh_one_kept(tmp_path, monkeypatch)
     assert group_norm._build_directory() == folder and lock.exists()  # a build may be running
     old = time.time() - group_norm.STALE_LOCK_S - 1
     os.utime(lock, (old, old))
-    assert group_norm._build_directory() == folder and not lock.exists()  # left by a killed build
+    assert group_norm._build_directory() == folder
+    assert lock.exists() != file_baton  # removed only where it means a killed build
