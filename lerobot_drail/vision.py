@@ -201,6 +201,13 @@ class DownPath(nn.Module):
         return h, skips
 
 
+# The U-Net runs its convolutions on at most this many inputs at a time. Each sample's output is
+# the same (every layer is per sample), and on a 2-core AMD EPYC a forward over 1024 64 x 64
+# inputs took 5.3 ms per input whole and 2.6 in chunks of 64, a forward and backward over 512
+# inputs 4.4-5.8 s whole and 3.2-3.6 s in chunks (the chunk's maps stay in cache).
+UNET_BATCH_CHUNK = 64
+
+
 class UNetDenoiser(nn.Module):
     """eps(x_t, t | class) over (B, C, H, W) inputs (H and W divisible by 2^(levels-1)).
 
@@ -212,7 +219,9 @@ class UNetDenoiser(nn.Module):
     a (B,) integer tensor). No attention and no middle block.
 
     `channels_last`: compute in channels-last memory on CPU (`use_channels_last`); the output
-    is returned NCHW-contiguous either way and agrees to float32 rounding.
+    is returned NCHW-contiguous either way and agrees to float32 rounding. Batches larger than
+    `UNET_BATCH_CHUNK` run in chunks of that many inputs (the time and class embeddings over the
+    whole batch).
     """
 
     def __init__(
@@ -260,6 +269,16 @@ class UNetDenoiser(nn.Module):
             if cond is None:
                 raise ValueError("this U-Net is class-conditional: pass the labels as cond")
             emb = emb + self.class_embedding(cond.long())
+        if x_t.shape[0] <= UNET_BATCH_CHUNK:
+            return self._denoise(x_t, emb)
+        return torch.cat(
+            [
+                self._denoise(x, e)
+                for x, e in zip(x_t.split(UNET_BATCH_CHUNK), emb.split(UNET_BATCH_CHUNK), strict=True)
+            ]
+        )
+
+    def _denoise(self, x_t: Tensor, emb: Tensor) -> Tensor:
         if use_channels_last(self.channels_last, x_t):
             x_t = x_t.contiguous(memory_format=torch.channels_last)
         h, skips = self.down(x_t, emb)

@@ -91,6 +91,39 @@ def test_unet_keeps_the_input_shape_and_uses_the_label():
     assert (out_pos - out_neg).abs().amax(dim=(1, 2, 3)).min() > 1e-6  # every sample sees its label
 
 
+def test_unet_runs_large_batches_in_chunks_with_the_same_results(monkeypatch):
+    """A batch above `UNET_BATCH_CHUNK` runs in chunks: the outputs are those of each sample run
+    alone batch-wise (every layer is per sample) and the gradients those of one whole pass, to
+    float32 rounding; without grad the forward is what an unchunked forward gives."""
+    from lerobot_drail import vision
+
+    torch.manual_seed(0)
+    net = UNetDenoiser(5, (4, 8, 16), num_classes=2)
+    n = 11
+    x, t, c = torch.randn(n, 5, 16, 16), torch.randint(0, 1000, (n,)), torch.randint(0, 2, (n,))
+    weights = torch.linspace(-1, 1, x.numel()).view_as(x)
+    sizes = []
+    denoise = net._denoise
+    monkeypatch.setattr(net, "_denoise", lambda x_t, emb: sizes.append(x_t.shape[0]) or denoise(x_t, emb))
+    runs = {}
+    for chunk in (n, 4):
+        monkeypatch.setattr(vision, "UNET_BATCH_CHUNK", chunk)
+        net.zero_grad()
+        sizes.clear()
+        out = net(x, t, c)
+        assert sizes == ([n] if chunk == n else [4, 4, 3])
+        (out * weights).sum().backward()
+        with torch.no_grad():
+            runs[chunk] = (out.detach(), [p.grad.clone() for p in net.parameters()], net(x, t, c))
+    (whole, whole_grads, whole_nograd), (chunked, chunked_grads, chunked_nograd) = runs[n], runs[4]
+    torch.testing.assert_close(chunked, whole, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(chunked_nograd, chunked, rtol=0, atol=0)
+    torch.testing.assert_close(whole_nograd, whole, rtol=0, atol=0)
+    scale = max(g.abs().max().item() for g in whole_grads)
+    for g_chunked, g_whole in zip(chunked_grads, whole_grads, strict=True):
+        torch.testing.assert_close(g_chunked, g_whole, rtol=1e-4, atol=1e-5 * scale)
+
+
 def test_unet_channels_last_path_matches_nchw(monkeypatch):
     """The CPU fast path (channels-last + NHWC GroupNorm kernel) is the same function: equal
     outputs and gradients to float32 rounding, every GroupNorm through the kernel."""
