@@ -30,6 +30,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from bench_report import cpu_model
 
 from lerobot_drail.tasks import get_task, task_names
 from lerobot_drail.tasks.base import BatchedEnv, TaskEnv
@@ -152,16 +153,6 @@ def bench_task(name: str, n_envs: int, steps: int | None, rounds: int) -> dict[s
         "median": med,
         "speedup_range": [min(r["speedup"] for r in rows), max(r["speedup"] for r in rows)],
     }
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def main() -> None:

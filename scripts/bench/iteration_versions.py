@@ -32,7 +32,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-PHASES = ("rollout", "discriminator", "relabel", "ppo")
+from bench_report import PHASES, cpu_model, phase_cells
+
 STATS = ("disc_loss", "d_expert", "d_agent", "reward_mean")
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -108,13 +109,6 @@ def per_iteration(result: dict[str, Any]) -> dict[str, float]:
     return {k: statistics.fmean(it[k] for it in its) for k in ("wall_s", *PHASES)}
 
 
-def cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or platform.machine()
-
-
 def write_report(res: dict[str, Any], out: Path) -> list[str]:
     names = ("baseline", "candidate")
     med = res["median"]
@@ -142,9 +136,7 @@ def write_report(res: dict[str, Any], out: Path) -> list[str]:
         "|---|---:|" + "---:|" * len(PHASES),
     ]
     for n in names:
-        total = sum(med[n][k] for k in PHASES)
-        cells = " | ".join(f"{med[n][k]:.3f} ({med[n][k] / total:.0%})" for k in PHASES)
-        lines.append(f"| {n} | {med[n]['wall_s']:.3f} | {cells} |")
+        lines.append(f"| {n} | {med[n]['wall_s']:.3f} | {phase_cells(med[n])} |")
     ratios = " | ".join(
         f"{med['baseline'][k] / med['candidate'][k]:.2f}x" if med["candidate"][k] > 0 else "-" for k in PHASES
     )

@@ -39,14 +39,14 @@ import draccus
 import mujoco
 import numpy as np
 import torch
-from batched_env import SIMS, bare_us, cpu_model
+from batched_env import SIMS, bare_us
+from bench_report import PHASES, cpu_model, phase_cells
 
 import lerobot_drail  # noqa: F401
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.tasks import TaskSpec, get_task, task_names
 from lerobot_drail.training.online import OnlineLoop
 
-PHASES = ("rollout", "discriminator", "relabel", "ppo")
 # Iterations per training measurement, and per-task overrides that keep a round short. CarRacing's
 # U-Net makes one iteration of its config take minutes on 2 cores: a smaller rollout is timed
 # (the rates are per env step; the table says so).
@@ -243,13 +243,7 @@ def write_report(results: list[dict[str, Any]], args: argparse.Namespace, out: P
         "|---|---|" + "---:|" * len(PHASES),
     ]
     for res in results:
-        med = res["median"]
-        total = sum(med[k] for k in PHASES)
-        lines.append(
-            f"| {res['task']} | {_threads(res)} | "
-            + " | ".join(f"{med[k]:.3f} ({med[k] / total:.0%})" for k in PHASES)
-            + " |"
-        )
+        lines.append(f"| {res['task']} | {_threads(res)} | {phase_cells(res['median'])} |")
     notes = [
         f"- {res['task']}: {' '.join(res['overrides'])}; {res['iterations_per_round']} iteration(s) per round, "
         f"{res['torch_threads']} torch thread(s), {res['env_threads']} env thread(s)"

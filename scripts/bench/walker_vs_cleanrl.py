@@ -228,7 +228,7 @@ def sha256(path: Path) -> str:
 def machine() -> dict[str, Any]:
     import mujoco
     import torch
-    from batched_env import cpu_model
+    from bench_report import cpu_model
 
     return {
         "cpu": cpu_model(),
