@@ -202,9 +202,9 @@ class DownPath(nn.Module):
 
 
 # The U-Net runs its convolutions on at most this many inputs at a time. Each sample's output is
-# the same (every layer is per sample), and on a 2-core AMD EPYC a forward over 1024 64 x 64
-# inputs took 5.3 ms per input whole and 2.6 in chunks of 64, a forward and backward over 512
-# inputs 4.4-5.8 s whole and 3.2-3.6 s in chunks (the chunk's maps stay in cache).
+# the same (every layer is per sample), and a chunk's 64 x 64 maps stay in cache: on CarRacing the
+# relabel (1024 inputs a call) ran 1.9x and the discriminator step (512) 1.4x faster
+# (results/car_racing_iteration_unet_chunks.md).
 UNET_BATCH_CHUNK = 64
 
 
