@@ -17,7 +17,15 @@ def test_kernel_compiles_here():
 @pytest.mark.parametrize("silu", [False, True], ids=["gn", "gn_silu"])
 @pytest.mark.parametrize(
     "shape",
-    [(3, 4, 16, 16), (2, 12, 8, 8), (2, 16, 5, 7), (1, 8, 1, 3), (4, 32, 4, 4)],
+    [
+        (3, 4, 16, 16),
+        (2, 12, 8, 8),
+        (2, 12, 32, 32),
+        (2, 4, 24, 40),
+        (2, 16, 5, 7),
+        (1, 8, 1, 3),
+        (4, 32, 4, 4),
+    ],
     ids=lambda s: "x".join(map(str, s)),
 )
 def test_forward_and_backward_match_pytorch(shape, silu):

@@ -6,14 +6,17 @@
 #include <cstring>
 #include <vector>
 
-// The loops below run over the flat (HW * C) array in rows of L = C * m floats (L a multiple of
-// 8 when HW allows), so that the compiler vectorises them; partial sums are float over at most
-// kChunk rows, then added in double.
+// The loops below run over the flat (HW * C) array in rows of L = C * m floats: L a multiple of
+// 16 and at least kMinRow when HW allows, so that the compiler vectorises them and each row's
+// loop setup (alias checks, remainder) is paid over many elements; partial sums are float over
+// at most kChunk rows, then added in double. (Rows of 16 floats left the U-Net's 4-16-channel
+// GroupNorms loop-overhead bound: results/car_racing_iteration_gn_rows.md.)
 constexpr int64_t kChunk = 64;
+constexpr int64_t kMinRow = 256;
 
 static int64_t row_len(int64_t HW, int64_t C) {
   int64_t m = 1;
-  while ((C * m) % 16 != 0 && HW % (m * 2) == 0 && m < 16) m *= 2;
+  while (((C * m) % 16 != 0 || C * m < kMinRow) && HW % (m * 2) == 0 && m < kMinRow) m *= 2;
   return C * m;
 }
 
@@ -67,8 +70,7 @@ static void affine(const float* u, const float* v, float* out, int64_t HW, int64
 // exp(x) to about 1 ulp (Cephes' expf: 2^n * p(r), r = x - n ln 2), written so that the loops
 // below vectorise (libm's expf does not).
 static inline float exp_approx(float x) {
-  x = x < -87.0f ? -87.0f : x;
-  x = x > 88.0f ? 88.0f : x;
+  x = std::min(std::max(x, -87.0f), 88.0f);
   // round to nearest: add and subtract 1.5 * 2^23 (|x * log2(e)| < 2^22)
   const float n = (x * 1.44269504088896341f + 12582912.0f) - 12582912.0f;
   const float r = x - n * 0.693359375f + n * 2.12194440e-4f;
@@ -97,7 +99,8 @@ static void affine_silu(const float* u, float* out, int64_t HW, int64_t C, const
     float* __restrict__ o = out + r * L;
     for (int64_t j = 0; j < L; ++j) {
       const float z = ur[j] * pa[j] + pc[j];
-      o[j] = z / (1.0f + exp_approx(-z));
+      // z * (1 / (1 + e)): GCC vectorised z / (1 + e) with a second division for the clamp.
+      o[j] = z * (1.0f / (1.0f + exp_approx(-z)));
     }
   }
 }
