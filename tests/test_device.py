@@ -160,6 +160,23 @@ def test_the_online_loop_keeps_everything_on_the_configured_device(maze_dataset,
         loop.close()
 
 
+def test_the_phase_times_wait_for_the_gpu_and_not_on_the_cpu(maze_dataset, tmp_path, monkeypatch):
+    """CUDA kernels run asynchronously: each phase boundary of an iteration synchronises the
+    loop's CUDA device before it reads the clock (checked here by the calls, on a CPU loop whose
+    device is then said to be cuda); a CPU loop never synchronises."""
+    calls: list[torch.device] = []
+    monkeypatch.setattr(torch.cuda, "synchronize", lambda device=None: calls.append(device))
+    loop = OnlineLoop(tiny(maze_dataset, tmp_path / "run"), get_task("maze"))
+    try:
+        record = loop.iteration()
+        assert calls == [] and record["time_relabel_s"] > 0
+        loop.device = torch.device("cuda", 0)
+        loop.iteration()
+        assert calls == [torch.device("cuda", 0)] * 5  # before the rollout and after each phase
+    finally:
+        loop.close()
+
+
 def test_a_gpu_run_s_checkpoint_loads_and_resumes_on_the_cpu(maze_dataset, tmp_path):
     """A checkpoint whose configs say cuda (as a GPU run writes them; safetensors hold no device)
     loads on the CPU, and a CPU run resumes from it: the device may change on resume."""

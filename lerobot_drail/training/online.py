@@ -266,17 +266,24 @@ class OnlineLoop(TrainingLoop):
     def summary_counters(self, done: int) -> dict[str, int]:
         return {"env_steps": self.steps(done), "iterations": done}
 
+    def _clock(self) -> float:
+        """`time.perf_counter()` once the device's queued work has finished: CUDA runs kernels
+        asynchronously, so an unsynchronised phase time would hold only their launches."""
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        return time.perf_counter()
+
     def iteration(self) -> dict[str, Any]:
         """Rollout -> reward -> PPO update; returns the iteration's metrics record."""
         hp, policy, reward_model, optimizer = self.hp, self.policy, self.reward_model, self.policy_optimizer
-        t0 = time.perf_counter()
+        t0 = self._clock()
         if hp.linear_lr_decay:
             optimizer.param_groups[0]["lr"] = self.cfg.policy.optimizer_lr * (1.0 - self.done / self.n_units)
         rollout = self.collector.collect()
-        t1 = time.perf_counter()
+        t1 = self._clock()
         if reward_model is None:
             disc_stats: dict[str, float] = {}
-            t2 = time.perf_counter()
+            t2 = self._clock()
             env_rewards(rollout, hp, self.running_return, self.env_return_normalizer)
         else:
             expert_obs_n = policy.obs_normalizer.normalize(self.expert.obs)
@@ -288,13 +295,13 @@ class OnlineLoop(TrainingLoop):
                 rollout,
                 self.disc_step,
             )
-            t2 = time.perf_counter()
+            t2 = self._clock()
             relabel_rewards(
                 reward_model, rollout, self.running_return, fused=self.disc_step_kind != "autograd"
             )
-        t3 = time.perf_counter()
+        t3 = self._clock()
         ppo_stats = ppo_update(policy, optimizer, rollout, hp, compile=self.cfg.compile)
-        t4 = time.perf_counter()
+        t4 = self._clock()
         self.done += 1
         recent = self.recent = (self.recent + self.collector.episodes.pop())[-100:]
         return {

@@ -157,12 +157,12 @@ def resolve_device(cfg: TrainConfig) -> torch.device:
     requested = getattr(cfg.policy, "requested_device", cfg.policy.device)
     if requested is None:  # null: LeRobot's automatic choice, made when the config was built
         requested = cfg.policy.device
-    device = _available_device("policy.device", requested)
+    device = available_device("policy.device", requested)
     cfg.policy.device = requested
     reward = cfg.reward_model
     if reward is not None:
         asked = getattr(reward, "requested_device", reward.device)
-        if asked is not None and _available_device("reward_model.device", asked) != device:
+        if asked is not None and available_device("reward_model.device", asked) != device:
             raise ValueError(
                 f"reward_model.device={asked} but policy.device={requested}: the reward model shares the "
                 "policy's observation normaliser and rollout, so it runs on the policy's device; leave "
@@ -172,7 +172,7 @@ def resolve_device(cfg: TrainConfig) -> torch.device:
     return device
 
 
-def _available_device(setting: str, name: str) -> torch.device:
+def available_device(setting: str, name: str) -> torch.device:
     """`name` as a torch device with its index (cuda:0 for cuda); ValueError where unavailable."""
     try:
         device = torch.device(name)

@@ -20,6 +20,11 @@ config's default dataset.
     python scripts/bench/throughput.py --task ant_reach,fetch_push --threads 1,1/2,2 --out results/throughput_threads
     python scripts/bench/throughput.py --task walker --config configs/walker/expert_ppo.yaml \\
         --out results/throughput_walker_ppo -- --compile=true
+    python scripts/bench/throughput.py --task maze,car_racing --devices cpu,cuda --out results/throughput_gpu
+
+`--devices` times training with the models on each device in turn (`--policy.device`; the envs
+step on the CPU either way), in the same rounds as the thread settings; the phase times of a
+CUDA loop are taken after synchronising the device.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ import lerobot_drail  # noqa: F401
 from lerobot_drail.configs import TrainConfig
 from lerobot_drail.tasks import TaskSpec, get_task, task_names
 from lerobot_drail.training.online import OnlineLoop
+from lerobot_drail.training.run import available_device, resolve_device
 
 # Iterations per training measurement, and per-task overrides that keep a round short. CarRacing's
 # U-Net makes one iteration of its config take minutes on 2 cores: a smaller rollout is timed
@@ -74,8 +80,11 @@ def bare_rate(task: TaskSpec, n_envs: int, steps: int, rng: np.random.Generator)
     return 1e6 / bare_us(envs, sim, actions, clock=time.perf_counter)
 
 
-def _setting(name: str, args: argparse.Namespace, threads: tuple[int, int] | None) -> dict[str, Any]:
-    """A task's training loop and batched env at one thread setting (None: the config's)."""
+def _setting(
+    name: str, args: argparse.Namespace, threads: tuple[int, int] | None, device: str | None
+) -> dict[str, Any]:
+    """A task's training loop and batched env at one thread setting and device (None: the
+    config's)."""
     task = get_task(name)
     config = args.config or f"configs/{name}/{args.method}.yaml"
     overrides = [f"--task={name}", *TASK_OVERRIDES.get(name, []), *args.overrides]
@@ -84,7 +93,10 @@ def _setting(name: str, args: argparse.Namespace, threads: tuple[int, int] | Non
         overrides += [f"--dataset.root={root}", f"--dataset.repo_id=lerobot_drail/{name}_expert"]
     if threads is not None:
         overrides += [f"--torch_threads={threads[0]}", f"--env_threads={threads[1]}"]
+    if device is not None:
+        overrides.append(f"--policy.device={device}")
     cfg = draccus.parse(TrainConfig, config_path=config, args=overrides)
+    resolve_device(cfg)
     cfg.resolve_paths()
     cfg.seed = 0
     torch.set_num_threads(cfg.torch_threads)
@@ -105,7 +117,11 @@ def _setting(name: str, args: argparse.Namespace, threads: tuple[int, int] | Non
 
 def bench_task(name: str, args: argparse.Namespace) -> list[dict[str, Any]]:
     """One result per thread setting, measured in interleaved rounds."""
-    settings = [_setting(name, args, t) for t in (args.threads or [None])]
+    settings = [
+        _setting(name, args, threads, device)
+        for threads in (args.threads or [None])
+        for device in (args.devices or [None])
+    ]
     iterations = args.iterations or ITERATIONS.get(name, 4)
     rng = np.random.default_rng(0)
     rounds: list[list[dict[str, Any]]] = [[] for _ in settings]
@@ -133,7 +149,7 @@ def bench_task(name: str, args: argparse.Namespace) -> list[dict[str, Any]]:
             row |= train_round(setting["loop"], hp)
             setting_rounds.append(row)
             print(
-                f"{name} ({cfg.torch_threads}/{cfg.env_threads} threads) round {r}: bare "
+                f"{name} ({cfg.torch_threads}/{cfg.env_threads} threads, {cfg.policy.device}) round {r}: bare "
                 f"{row['bare_steps_per_s'] or float('nan'):.0f}/s, env {row['env_steps_per_s']:.0f}/s, "
                 f"training {row['training_steps_per_s']:.0f}/s",
                 flush=True,
@@ -158,6 +174,7 @@ def bench_task(name: str, args: argparse.Namespace) -> list[dict[str, Any]]:
                 "iterations_per_round": iterations,
                 "torch_threads": cfg.torch_threads,
                 "env_threads": cfg.env_threads,
+                "device": cfg.policy.device,
                 "rounds": setting_rounds,
                 "median": med,
                 "training_vs_env": med["training_steps_per_s"] / med["env_steps_per_s"],
@@ -182,8 +199,9 @@ def _rate(value: float | None) -> str:
 
 
 def _threads(res: dict[str, Any]) -> str:
-    """torch / env threads of a result."""
-    return f"{res['torch_threads']} / {res['env_threads']}"
+    """torch / env threads of a result, and its device where that is not the CPU."""
+    device = res.get("device", "cpu")
+    return f"{res['torch_threads']} / {res['env_threads']}" + ("" if device == "cpu" else f", {device}")
 
 
 def _ratio(value: float | None) -> str:
@@ -224,7 +242,7 @@ def write_report(results: list[dict[str, Any]], args: argparse.Namespace, out: P
     if compared:
         lines += [
             "",
-            "Against the task's first thread setting, same rounds (training rate / its training rate, "
+            "Against the task's first setting, same rounds (training rate / its training rate, "
             "and / its env rate):",
             "",
             "| task | threads | training / first's training | training / first's env |",
@@ -246,7 +264,8 @@ def write_report(results: list[dict[str, Any]], args: argparse.Namespace, out: P
         lines.append(f"| {res['task']} | {_threads(res)} | {phase_cells(res['median'])} |")
     notes = [
         f"- {res['task']}: {' '.join(res['overrides'])}; {res['iterations_per_round']} iteration(s) per round, "
-        f"{res['torch_threads']} torch thread(s), {res['env_threads']} env thread(s)"
+        f"{res['torch_threads']} torch thread(s), {res['env_threads']} env thread(s), models on "
+        f"{res.get('device', 'cpu')}"
         for res in results
     ]
     lines += ["", "Settings per task (config overrides of the measurement):", "", *notes]
@@ -287,6 +306,13 @@ def main() -> None:
         help="thread settings to compare in the same rounds, comma-separated, each T (torch_threads = "
         "env_threads = T) or T/E (torch_threads T, env_threads E), e.g. 1,1/2,2 (default: the config's)",
     )
+    ap.add_argument(
+        "--devices",
+        type=lambda text: text.split(","),
+        default=None,
+        help="devices of the models to compare in the same rounds, comma-separated (cpu, cuda, "
+        "cuda:<i>; default: the config's)",
+    )
     ap.add_argument("--out", type=Path, default=Path("results/throughput"))
     ap.add_argument("overrides", nargs="*", help="lerobot-drail-train overrides for every task, after --")
     args = ap.parse_args()
@@ -300,6 +326,11 @@ def main() -> None:
         ap.error("--config needs a single --task")
     if args.rounds <= 0:
         ap.error("--rounds must be positive")
+    for device in args.devices or []:
+        try:
+            available_device("--devices", device)
+        except ValueError as exc:
+            ap.error(str(exc))
     results = [res for name in names for res in bench_task(name, args)]
     print("\n".join(write_report(results, args, args.out)))
 
