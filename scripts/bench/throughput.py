@@ -116,7 +116,7 @@ def _setting(
 
 
 def bench_task(name: str, args: argparse.Namespace) -> list[dict[str, Any]]:
-    """One result per thread setting, measured in interleaved rounds."""
+    """One result per setting (each thread setting on each device), measured in interleaved rounds."""
     settings = [
         _setting(name, args, threads, device)
         for threads in (args.threads or [None])
