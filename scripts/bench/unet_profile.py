@@ -148,6 +148,31 @@ def pausing(pgid_files: list[Path]) -> contextlib.AbstractContextManager:
     return paused()
 
 
+CONV_OPS = ("aten::mkldnn_convolution", "aten::convolution_backward")
+
+
+def conv_gflop(step: Minibatch) -> float:
+    """The U-Net convolutions' GFLOP in one minibatch: 3 x the forward's multiply-adds x 2 (the
+    forward, the input gradient and the weight gradient; the first convolution's input gradient,
+    which autograd skips, is counted too)."""
+    flops = 0
+
+    def count(module: torch.nn.Conv2d, _inputs: tuple, out: torch.Tensor) -> None:
+        nonlocal flops
+        kernel = module.kernel_size[0] * module.kernel_size[1]
+        flops += 2 * out.numel() * (module.in_channels // module.groups) * kernel
+
+    convs = [m for m in step.model.modules() if isinstance(m, torch.nn.Conv2d)]
+    handles = [m.register_forward_hook(count) for m in convs]
+    try:
+        with torch.no_grad():
+            step.loss()
+    finally:
+        for h in handles:
+            h.remove()
+    return 3 * flops / 1e9
+
+
 def resolution_of(shapes: list) -> int | None:
     sizes = [s[2] for s in shapes if isinstance(s, list | tuple) and len(s) == 4]
     return max(sizes) if sizes else None
@@ -164,8 +189,10 @@ def profile_step(step: Callable[[], None]) -> dict:
         res = resolution_of(e.input_shapes or [])
         by_res[f"{res}x{res}" if res else "other"] += e.self_cpu_time_total
     ops = sorted(prof.key_averages(), key=lambda a: a.self_cpu_time_total, reverse=True)
+    conv_us = sum(a.self_cpu_time_total for a in ops if a.key in CONV_OPS)
     return {
         "total_self_cpu_ms": total_us / 1000,
+        "conv_self_cpu_ms": conv_us / 1000,
         "top_ops": [
             {
                 "op": a.key,
@@ -235,6 +262,24 @@ def write_report(out: Path, data: dict) -> None:
             f"| {k} | {v['self_cpu_ms']:.0f} | {100 * v['share']:.1f} % |"
             for k, v in prof["by_resolution"].items()
         ]
+    gflop = data["conv_gflop"]
+    lines += [
+        "",
+        "## Convolutions",
+        "",
+        f"{gflop:.1f} GFLOP per minibatch (3 x the forward's: the forward, the input and the weight "
+        f"gradients), counted from the layers' shapes; their ops ({', '.join(f'`{o}`' for o in CONV_OPS)}) "
+        "in each profile:",
+        "",
+        "| profile | convolutions, self CPU (ms) | share | GFLOP/s |",
+        "|---|---:|---:|---:|",
+    ]
+    for name, prof in data["profiles"].items():
+        conv_ms = prof["conv_self_cpu_ms"]
+        lines.append(
+            f"| {name} | {conv_ms:.0f} | {100 * conv_ms / prof['total_self_cpu_ms']:.1f} % | "
+            f"{gflop / (conv_ms / 1000):.1f} |"
+        )
     lines += ["", data["notes"]]
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
@@ -293,6 +338,7 @@ def main() -> None:
         }
         steps[name] = (step, context)
         print(f"{name}: {data['variants'][name]}", flush=True)
+    data["conv_gflop"] = conv_gflop(steps[DEFAULT][0])
     for name in (BASELINE, DEFAULT):
         step, context = steps[name]
         with context(), pausing(pgid_files):
