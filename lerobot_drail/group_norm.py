@@ -31,7 +31,7 @@ from torch import Tensor
 log = logging.getLogger(__name__)
 
 _CPP_SOURCE = "group_norm_nhwc.cpp"  # in lerobot_drail/kernels/, shipped as package data
-_EXTENSION = "lerobot_drail_group_norm_nhwc_v6"
+_EXTENSION = "lerobot_drail_group_norm_nhwc_v7"
 # torch before its advisory build lock marked a build in progress with a plain `lock` file
 # (`FileBaton`); a process killed while compiling left it behind and every later build waited on
 # it forever. A build takes under 3 minutes here. Later torch (2.14) holds an OS-level lock on

@@ -67,10 +67,9 @@ static void affine(const float* u, const float* v, float* out, int64_t HW, int64
   }
 }
 
-// exp(x) to about 1 ulp (Cephes' expf: 2^n * p(r), r = x - n ln 2), written so that the loops
-// below vectorise (libm's expf does not).
-static inline float exp_approx(float x) {
-  x = std::min(std::max(x, -87.0f), 88.0f);
+// exp(x) to about 1 ulp for x in [-87, 88] (Cephes' expf: 2^n * p(r), r = x - n ln 2), written so
+// that the loops below vectorise (libm's expf does not). The caller clamps x to that range.
+static inline float exp_unclamped(float x) {
   // round to nearest: add and subtract 1.5 * 2^23 (|x * log2(e)| < 2^22)
   const float n = (x * 1.44269504088896341f + 12582912.0f) - 12582912.0f;
   const float r = x - n * 0.693359375f + n * 2.12194440e-4f;
@@ -87,21 +86,28 @@ static inline float exp_approx(float x) {
   return e * scale;
 }
 
+// z = u * a + c and the clamped exponent argument -z of a row, in two buffers. The SiLU loops read
+// them in a second pass: with the clamp in the same loop as the exp, GCC's vectorised code ran
+// about 3x slower per element (blends over the clamp's cases; results/car_racing_iteration_gn_silu.md).
+static inline void row_z(const float* __restrict__ u, const float* __restrict__ a, const float* __restrict__ c,
+                         float* __restrict__ z, float* __restrict__ minus_z, int64_t L) {
+  for (int64_t j = 0; j < L; ++j) {
+    z[j] = u[j] * a[j] + c[j];
+    minus_z[j] = std::min(std::max(-z[j], -87.0f), 88.0f);
+  }
+}
+
 // out = silu(u * a[k] + c[k]).
 static void affine_silu(const float* u, float* out, int64_t HW, int64_t C, const float* a, const float* c) {
   const int64_t L = row_len(HW, C), rows = HW * C / L;
-  std::vector<float> at(L), ct(L);
+  std::vector<float> at(L), ct(L), zt(L), nt(L);
   for (int64_t j = 0; j < L; ++j) { at[j] = a[j % C]; ct[j] = c[j % C]; }
-  const float* __restrict__ pa = at.data();
-  const float* __restrict__ pc = ct.data();
+  const float* __restrict__ z = zt.data();
+  const float* __restrict__ minus_z = nt.data();
   for (int64_t r = 0; r < rows; ++r) {
-    const float* __restrict__ ur = u + r * L;
+    row_z(u + r * L, at.data(), ct.data(), zt.data(), nt.data(), L);
     float* __restrict__ o = out + r * L;
-    for (int64_t j = 0; j < L; ++j) {
-      const float z = ur[j] * pa[j] + pc[j];
-      // z * (1 / (1 + e)): GCC vectorised z / (1 + e) with a second division for the clamp.
-      o[j] = z * (1.0f / (1.0f + exp_approx(-z)));
-    }
+    for (int64_t j = 0; j < L; ++j) o[j] = z[j] * (1.0f / (1.0f + exp_unclamped(minus_z[j])));
   }
 }
 
@@ -109,18 +115,17 @@ static void affine_silu(const float* u, float* out, int64_t HW, int64_t C, const
 static void silu_grad(const float* gy, const float* x, float* gz_out, int64_t HW, int64_t C, const float* a,
                       const float* c) {
   const int64_t L = row_len(HW, C), rows = HW * C / L;
-  std::vector<float> at(L), ct(L);
+  std::vector<float> at(L), ct(L), zt(L), nt(L);
   for (int64_t j = 0; j < L; ++j) { at[j] = a[j % C]; ct[j] = c[j % C]; }
-  const float* __restrict__ pa = at.data();
-  const float* __restrict__ pc = ct.data();
+  const float* __restrict__ z = zt.data();
+  const float* __restrict__ minus_z = nt.data();
   for (int64_t r = 0; r < rows; ++r) {
+    row_z(x + r * L, at.data(), ct.data(), zt.data(), nt.data(), L);
     const float* __restrict__ gr = gy + r * L;
-    const float* __restrict__ xr = x + r * L;
     float* __restrict__ o = gz_out + r * L;
     for (int64_t j = 0; j < L; ++j) {
-      const float z = xr[j] * pa[j] + pc[j];
-      const float sg = 1.0f / (1.0f + exp_approx(-z));
-      o[j] = gr[j] * sg * (1.0f + z * (1.0f - sg));
+      const float sg = 1.0f / (1.0f + exp_unclamped(minus_z[j]));
+      o[j] = gr[j] * sg * (1.0f + z[j] * (1.0f - sg));
     }
   }
 }
