@@ -87,9 +87,8 @@ static inline float exp_unclamped(float x) {
 }
 
 // z = u * a + c and the clamped exponent argument -z of a row, in two buffers. The SiLU loops read
-// them in a second pass: with the clamp in the same loop as the exp, GCC's vectorised code ran
-// about 3x slower per element (blends over the clamp's cases;
-// results/car_racing_iteration_gn_silu.md).
+// them in a second pass: with the clamp in the same loop as the exp, GCC's vectorised code blended
+// over the clamp's cases and was slower (the gain: results/car_racing_iteration_gn_silu.md).
 static inline void row_z(const float* __restrict__ u, const float* __restrict__ a,
                          const float* __restrict__ c, float* __restrict__ z,
                          float* __restrict__ minus_z, int64_t L) {
