@@ -103,10 +103,10 @@ static void affine_silu(const float* u, float* out, int64_t HW, int64_t C, const
   const int64_t L = row_len(HW, C), rows = HW * C / L;
   std::vector<float> at(L), ct(L), zt(L), nt(L);
   for (int64_t j = 0; j < L; ++j) { at[j] = a[j % C]; ct[j] = c[j % C]; }
-  const float* __restrict__ z = zt.data();
-  const float* __restrict__ minus_z = nt.data();
   for (int64_t r = 0; r < rows; ++r) {
     row_z(u + r * L, at.data(), ct.data(), zt.data(), nt.data(), L);
+    const float* __restrict__ z = zt.data();  // read-only from here to the row's end
+    const float* __restrict__ minus_z = nt.data();
     float* __restrict__ o = out + r * L;
     for (int64_t j = 0; j < L; ++j) o[j] = z[j] * (1.0f / (1.0f + exp_unclamped(minus_z[j])));
   }
@@ -118,10 +118,10 @@ static void silu_grad(const float* gy, const float* x, float* gz_out, int64_t HW
   const int64_t L = row_len(HW, C), rows = HW * C / L;
   std::vector<float> at(L), ct(L), zt(L), nt(L);
   for (int64_t j = 0; j < L; ++j) { at[j] = a[j % C]; ct[j] = c[j % C]; }
-  const float* __restrict__ z = zt.data();
-  const float* __restrict__ minus_z = nt.data();
   for (int64_t r = 0; r < rows; ++r) {
     row_z(x + r * L, at.data(), ct.data(), zt.data(), nt.data(), L);
+    const float* __restrict__ z = zt.data();  // read-only from here to the row's end
+    const float* __restrict__ minus_z = nt.data();
     const float* __restrict__ gr = gy + r * L;
     float* __restrict__ o = gz_out + r * L;
     for (int64_t j = 0; j < L; ++j) {
