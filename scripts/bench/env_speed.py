@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shlex
 import sys
 import time
@@ -27,6 +26,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from bench_report import cpu_model
 
 from lerobot_drail.tasks import get_task
 
@@ -186,14 +186,6 @@ def bench_floor(
     return steps / (time.perf_counter() - start)
 
 
-def _cpu_model() -> str:
-    cpuinfo = Path("/proc/cpuinfo")
-    for line in cpuinfo.read_text().splitlines() if cpuinfo.exists() else []:
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or platform.machine()
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--task", required=True, choices=sorted(TASKS))
@@ -221,7 +213,7 @@ def main(argv: list[str] | None = None) -> None:
     median = {name: float(np.median(r)) for name, r in rates.items()}
     base = median[spec.ref_name]
     command = "python " + " ".join(shlex.quote(a) for a in [sys.argv[0], *(argv or sys.argv[1:])])
-    machine = f"{_cpu_model()}, {os.cpu_count()} cores, MuJoCo {mujoco.__version__}"
+    machine = f"{cpu_model()}, {os.cpu_count()} cores, MuJoCo {mujoco.__version__}"
     dt = 1 / get_task(args.task).fps
     lines = [
         f"# {spec.title} env speed (one env, random actions)",

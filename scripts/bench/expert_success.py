@@ -13,13 +13,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shlex
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from bench_report import cpu_model
 
 
 def run_episodes(task, level_options: dict, episodes: int, seed: int, policy: str) -> dict:
@@ -54,16 +54,6 @@ def run_episodes(task, level_options: dict, episodes: int, seed: int, policy: st
         "mean_episode_length": float(np.mean(lengths)),
         "env_steps_per_s": steps / (time.perf_counter() - start),
     }
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def main() -> None:
@@ -122,7 +112,7 @@ def main() -> None:
             print(msg, flush=True)
 
     command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
-    machine = f"{_cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__} CPU, 1 thread"
+    machine = f"{cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__} CPU, 1 thread"
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(

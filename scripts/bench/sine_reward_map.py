@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from bench_report import cpu_model
 
 REPO = Path(__file__).resolve().parents[2]
 METHODS = ("drail", "gail")
@@ -128,14 +129,9 @@ def summarise(model, draws: int, rng: np.random.Generator, expert_s, expert_a) -
 
 
 def _machine() -> str:
-    cpu = platform.processor() or "cpu"
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        names = [
-            line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines() if "model name" in line
-        ]
-        cpu = names[0] if names else cpu
-    return f"{platform.machine()} {cpu}, {os.cpu_count()} cores, torch {torch.__version__} CPU, 1 thread"
+    return (
+        f"{platform.machine()} {cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__} CPU, 1 thread"
+    )
 
 
 def main() -> None:
