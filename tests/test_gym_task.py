@@ -282,3 +282,18 @@ def test_drail_on_a_gym_task_beats_its_untrained_policy(tmp_path):
     before = run_evaluation(untrained, task, cfg)["overall"]["pc_success"]
     after = train(parse_train_config("configs/gym/drail.yaml", options)).final_eval["overall"]["pc_success"]
     assert after >= before + 30, (before, after)
+
+
+def test_the_final_line_and_the_report_say_what_a_task_is_judged_by():
+    from lerobot_drail.scripts.train import final_headline
+    from lerobot_drail.sweep.report import _judged_by, plot_name
+
+    overall = {"pc_success": 0.0, "avg_sum_reward": 812.5, "n_episodes": 20}
+    by_return = final_headline({"overall": overall, "eval_settings": {"success_metric": False}})
+    assert by_return.startswith("avg return 812.500 over 20 episodes") and "success" not in by_return
+    assert final_headline({"overall": overall, "eval_settings": {"success_metric": True}}).startswith(
+        "success 0.0%"
+    )
+    assert _judged_by([{"task": "maze"}, {"task": "walker"}]) == "success rate in %, the return for walker"
+    assert _judged_by([{"task": "maze"}]) == "success rate in %"
+    assert plot_name("gym:Hopper-v5") == "gym_Hopper-v5"

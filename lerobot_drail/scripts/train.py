@@ -34,15 +34,23 @@ def _train(cfg: TrainConfig) -> None:
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     result = train(cfg)
-    overall = result.final_eval["overall"] if result.final_eval else None
     print(f"run folder:  {result.run_dir}")
     print(f"checkpoint:  {result.checkpoint}")
     print(f"metrics:     {result.run_dir / 'metrics.jsonl'}")
-    if overall is not None:
+    if result.final_eval:
         print(
-            f"final evaluation: success {overall['pc_success']:.1f}% over {overall['n_episodes']} episodes "
-            f"(avg return {overall['avg_sum_reward']:.3f}) -> {result.checkpoint / 'eval_info.json'}"
+            f"final evaluation: {final_headline(result.final_eval)} -> {result.checkpoint / 'eval_info.json'}"
         )
+
+
+def final_headline(eval_info: dict) -> str:
+    """The final evaluation in a line, led by what the task is judged by (its success rate, or
+    its return for a task without a success signal)."""
+    overall = eval_info["overall"]
+    episodes = f"over {overall['n_episodes']} episodes"
+    if eval_info.get("eval_settings", {}).get("success_metric", True):
+        return f"success {overall['pc_success']:.1f}% {episodes} (avg return {overall['avg_sum_reward']:.3f})"
+    return f"avg return {overall['avg_sum_reward']:.3f} {episodes} (the task is judged by its return)"
 
 
 main = cli_entry(_train, named_configs=RUN_CONFIGS)

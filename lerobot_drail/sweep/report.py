@@ -312,6 +312,22 @@ def _setting(axis: str | None, value: float | None) -> str:
     return "-" if axis is None or value is None else f"{axis}={format_value(value)}"
 
 
+def _judged_by(cells: list[dict[str, Any]]) -> str:
+    """What the cells' numbers are: success rates, returns for the tasks judged by return."""
+    tasks = sorted({c["task"] for c in cells})
+    by_return = [t for t in tasks if task_metric(t) == "return"]
+    if not by_return:
+        return "success rate in %"
+    if len(by_return) == len(tasks):
+        return "the return"
+    return f"success rate in %, the return for {', '.join(by_return)}"
+
+
+def plot_name(task: str) -> str:
+    """`task` as a file-name part: a `gym:<env id>` task's `:` and `/` become `_`."""
+    return task.replace(":", "_").replace("/", "_")
+
+
 def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
     cells = summary["cells"]
     methods = sorted({c["method"] for c in cells}, key=_method_key)
@@ -319,8 +335,8 @@ def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
     lines = [
         f"# Sweep report: {source}",
         "",
-        "Each cell: the final evaluation of every seed (success rate in %, return for Walker and "
-        "CarRacing), mean ± sample standard deviation (ddof=1) over its n seeds (`n=k of m`: k of the "
+        f"Each cell: the final evaluation of every seed ({_judged_by(cells)}), "
+        "mean ± sample standard deviation (ddof=1) over its n seeds (`n=k of m`: k of the "
         "sweep's m seeds finished; one seed has no std); then the interquartile mean (IQM) with "
         f"its 95 % percentile-bootstrap confidence interval ({summary['bootstrap']['reps']} resamples of "
         f"the seeds) where the cell has at least {min_runs} seeds, and with fewer only the range "
@@ -544,12 +560,12 @@ def write_report(
     written = []
     for task in sorted({r.task for r in results}):
         if any(r.curve or r.final is not None for r in results if r.task == task):
-            path = out.with_name(f"{out.name}_curves_{task}.png")
+            path = out.with_name(f"{out.name}_curves_{plot_name(task)}.png")
             plot_curves(results, path, task)
             written.append(path)
         for axis in sorted({r.axis for r in results if r.task == task and r.axis is not None}):
             if any(c["task"] == task and c["axis"] == axis and c["n_finished"] for c in summary["cells"]):
-                path = out.with_name(f"{out.name}_{axis}_{task}.png")
+                path = out.with_name(f"{out.name}_{axis}_{plot_name(task)}.png")
                 plot_axis(summary, path, task, axis)
                 written.append(path)
     data = {"source": str(source), **summary, "runs": [asdict(r) for r in results]}
