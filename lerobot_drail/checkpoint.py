@@ -62,6 +62,7 @@ from lerobot_drail.files import (
     dangling_link_error,
     one_line,
     read_json,
+    reporting_full_disk,
     write_json_atomic,
     write_text_atomic,
 )
@@ -124,16 +125,17 @@ def save_checkpoint(
     tmp = root / f".tmp-{name}"
     if tmp.exists():
         shutil.rmtree(tmp)
-    try:
-        _write_checkpoint(
-            tmp, policy, reward_model, train_config, summary, optimizers, tensors, state, dataset_stats
-        )
-        for file_name, data in (extra_json or {}).items():
-            write_json_atomic(tmp / file_name, data)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     final = root / name
+    with reporting_full_disk(f"checkpoint {final}", resume_hint(run_dir)):
+        try:
+            _write_checkpoint(
+                tmp, policy, reward_model, train_config, summary, optimizers, tensors, state, dataset_stats
+            )
+            for file_name, data in (extra_json or {}).items():
+                write_json_atomic(tmp / file_name, data)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
     old = root / f".old-{name}-{os.getpid()}"
     if final.exists():  # set aside, not deleted, until the new one is in place
         os.rename(final, old)
@@ -419,7 +421,8 @@ class MetricsLog:
         self.path = path
         if resume_at is not None and path.exists():
             kept = [line for line, r in self.read(path, key) if r[key] <= resume_at and not r.get("final")]
-            write_text_atomic(path, "".join(line + "\n" for line in kept))
+            with reporting_full_disk(str(path), lambda: resume_hint(path.parent)):
+                write_text_atomic(path, "".join(line + "\n" for line in kept))
         self.file = open(path, "a")  # noqa: SIM115
 
     @staticmethod
@@ -444,8 +447,9 @@ class MetricsLog:
         return records
 
     def write(self, record: dict[str, Any]) -> None:
-        self.file.write(json.dumps(record) + "\n")
-        self.file.flush()
+        with reporting_full_disk(str(self.path), lambda: resume_hint(self.path.parent)):
+            self.file.write(json.dumps(record) + "\n")
+            self.file.flush()
 
     def close(self) -> None:
         self.file.close()

@@ -4,20 +4,79 @@ Every file is written to a temporary sibling and renamed into place (`write_text
 `write_json_atomic`), so a reader never sees half a file. Reading checks what it reads: a
 truncated or empty weights file, or invalid JSON in a config or state file, is a
 `CorruptFileError` (a ValueError: one `error: ...` line, exit status 2) that names the file
-and what is wrong with it, raised before anything is loaded or written.
+and what is wrong with it, raised before anything is loaded or written. A write that fails for
+lack of space (a full disk, a quota, a file-size limit) is a `NoSpaceError` naming what was
+being written (`reporting_full_disk`), also one error line.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 
 class CorruptFileError(ValueError):
     """A file the commands wrote is unreadable: truncated, empty, invalid JSON, foreign."""
+
+
+class NoSpaceError(OSError):
+    """A write failed for lack of space: a full disk, a quota or a file-size limit."""
+
+
+# errno values, and the words libraries use for them when they do not keep the errno (arrow,
+# safetensors' Rust I/O errors, torch's stream writer).
+_NO_SPACE_ERRNOS = {
+    errno.ENOSPC: "no space left on device",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EFBIG: "file too large",
+}
+_NO_SPACE_WORDS = {
+    "no space left on device": "no space left on device",
+    "disk quota exceeded": "disk quota exceeded",
+    "file too large": "file too large",
+    "os error 28": "no space left on device",
+    "os error 122": "disk quota exceeded",
+    "os error 27": "file too large",
+}
+
+
+def no_space_reason(exc: BaseException) -> str | None:
+    """ "no space left on device", "disk quota exceeded" or "file too large" when `exc` (or an
+    exception it was raised from or during) is a write that failed for lack of space, else None."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, OSError) and exc.errno in _NO_SPACE_ERRNOS:
+            return _NO_SPACE_ERRNOS[exc.errno]
+        text = str(exc).lower()
+        for words, reason in _NO_SPACE_WORDS.items():
+            if words in text:
+                return reason
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+@contextmanager
+def reporting_full_disk(what: str, kept: str | Callable[[], str]) -> Iterator[None]:
+    """Turn a write inside the block that fails for lack of space into one `NoSpaceError`:
+    "cannot write `what`: <reason> (<the error>); `kept`" (`kept`, or what it returns, says
+    what is left intact)."""
+    try:
+        yield
+    except NoSpaceError:
+        raise
+    except BaseException as e:
+        reason = no_space_reason(e)
+        if reason is None:
+            raise
+        intact = kept() if callable(kept) else kept
+        raise NoSpaceError(f"cannot write {what}: {reason} ({one_line(e)[:200]}); {intact}") from e
 
 
 def one_line(exc: BaseException) -> str:

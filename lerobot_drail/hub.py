@@ -30,7 +30,7 @@ from lerobot_drail.checkpoint import (
     recorded_task,
     resolve_checkpoint,
 )
-from lerobot_drail.files import one_line
+from lerobot_drail.files import one_line, reporting_full_disk
 from lerobot_drail.model_card import render_model_card
 from lerobot_drail.repos import (
     local_dataset_dir,
@@ -174,9 +174,11 @@ def _fill_and_replace(target: Path, fill: Callable[[Path], None]) -> None:
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes it private
+    kept = f"the repo at {target} is unchanged" if target.exists() else f"nothing was published at {target}"
     try:
-        fill(staging)
-        _replace_dir(staging, target)
+        with reporting_full_disk(f"repo {target}", kept):
+            fill(staging)
+            _replace_dir(staging, target)
     finally:
         if staging.exists():
             shutil.rmtree(staging, ignore_errors=True)
@@ -229,7 +231,8 @@ def publish_checkpoint(
     card = render_model_card(repo_id, summary, eval_info)
     with tempfile.TemporaryDirectory(prefix="lerobot_drail_push_") as tmp:
         staging = Path(tmp) / "repo"
-        _stage_repo(ckpt, staging, eval_info, card)
+        with reporting_full_disk(f"the staging copy {staging} of {repo_id}", "nothing was uploaded"):
+            _stage_repo(ckpt, staging, eval_info, card)
         steps = summary.get("env_steps")
         message = f"Upload {summary.get('method', 'policy')} checkpoint" + (
             f" at {steps} env steps" if steps else ""

@@ -233,11 +233,12 @@ def test_files_declaring_more_than_they_hold_are_refused_before_loading(tmp_path
     code, _, err = run_cli(["--task=maze", f"--source={bomb}", f"--root={tmp_path / 'o'}"], capsys)
     assert code == 2 and "declares 67108864 bytes" in err and "compressed" in err, err
     assert loads == []  # refused from the zip directory, before torch allocated anything
-    monkeypatch.undo()
 
     liar = _hostile_archive(tmp_path / "liar.pt", (1 << 31) - 1, compressed=False)  # 8 GiB declared
     code, _, err = run_cli(["--task=maze", f"--source={liar}", f"--root={tmp_path / 'o'}"], capsys)
-    assert code == 2 and "does not match expected size" in err and str(liar) in err, err
+    assert code == 2 and str(liar) in err, err
+    assert "storage '0' declares 2147483647 elements of 4 bytes but its member holds 4 bytes" in err, err
+    assert loads == []  # refused from its pickle's storage record, before torch read anything
     assert not (tmp_path / "o").exists()
 
 
@@ -274,3 +275,94 @@ def test_sine_file_with_flat_one_dimensional_tensors(tmp_path, capsys):
         loaded.actions[:, 0], data["actions"].float()
     )
     assert torch.bincount(loaded.episode_index).tolist() == [10, 20]
+
+
+def _fuzz_inputs():
+    """scripts/bench/fuzz_inputs.py, whose archive forger spells out every tensor record."""
+    import importlib.util
+    import sys
+
+    if "fuzz_inputs" in sys.modules:
+        return sys.modules["fuzz_inputs"]
+    path = Path(__file__).resolve().parents[1] / "scripts" / "bench" / "fuzz_inputs.py"
+    spec = importlib.util.spec_from_file_location("fuzz_inputs", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("fuzz_inputs", module)  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return sys.modules["fuzz_inputs"]
+
+
+def test_views_claiming_more_than_their_storage_are_refused_before_loading(tmp_path, capsys, monkeypatch):
+    import os
+    import resource
+    import subprocess
+    import sys
+
+    fuzz = _fuzz_inputs()
+    valid = fuzz.archive_of(fuzz.original_arrays(0))
+    # The reported file: 2.3 KB whose obs is a [10^9, 6] view of its 144 stored elements (all
+    # strides 0), which once loaded made the NaN check allocate 24 GB. In a child process with
+    # an 8 GiB address-space limit, so that a regression fails there instead of here.
+    expanded = valid.copy()
+    expanded.entries["obs"] = fuzz.Tensor("0", 0, (10**9, 6), (0, 0))
+    path = fuzz.write_archive(tmp_path / "expanded.pt", expanded)
+    assert path.stat().st_size < 4000
+
+    def limit_memory() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))
+
+    repo = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": f"{repo}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "lerobot_drail.scripts.convert",
+            "--task=maze",
+            f"--source={path}",
+            f"--root={tmp_path / 'o'}",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        preexec_fn=limit_memory,
+        timeout=900,
+    )
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+    assert proc.returncode == 2 and len(errors) == 1 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert (
+        "size (1000000000, 6) and stride (0, 0)" in errors[0] and "more than its storage holds" in errors[0]
+    )
+
+    loads = []
+    monkeypatch.setattr(torch, "load", lambda *a, **k: loads.append(a))
+    cases = {
+        "past the end": (
+            fuzz.Tensor("0", 140, (24, 6), (6, 1)),
+            "reaches element 283, past the storage's end",
+        ),
+        "overlapping": (
+            fuzz.Tensor("0", 0, (139, 6), (1, 1)),
+            "has 834 elements, more than its storage holds",
+        ),
+        "negative stride": (fuzz.Tensor("0", 0, (24, 6), (-6, 1)), "expected non-negative integers"),
+        "missing storage": (
+            fuzz.Tensor("9", 0, (24, 6), (6, 1)),
+            "names storage '9', which it does not hold",
+        ),
+    }
+    for name, (tensor, phrase) in cases.items():
+        archive = valid.copy()
+        archive.entries["obs"] = tensor
+        if name == "missing storage":
+            archive.storages["9"] = fuzz.Storage("FloatStorage", b"", 144)
+            path = fuzz.write_archive(tmp_path / f"{name}.pt", archive)
+            fuzz.write_zip(
+                path, [(n, v) for n, v in fuzz.zip_members(path.read_bytes()) if not n.endswith("/9")]
+            )
+        else:
+            path = fuzz.write_archive(tmp_path / f"{name}.pt", archive)
+        code, _, err = run_cli(["--task=maze", f"--source={path}", f"--root={tmp_path / 'o'}"], capsys)
+        assert code == 2 and phrase in err and str(path) in err, (name, err)
+    assert loads == []  # every one refused from its pickle's records, before torch read anything
+    assert not (tmp_path / "o").exists()

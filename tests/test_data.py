@@ -505,3 +505,191 @@ def test_card_template_errors(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match=r"unknown placeholders \['not_a_field'\]"):
         record_expert_dataset(MAZE, tmp_path / "maze", REPO_ID, n_episodes=1)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cards"]
+
+
+# --- tampered datasets: one error naming the file and the column, before anything is computed ---
+
+
+def _data_path(root: Path) -> Path:
+    return sorted((root / "data").glob("*/*.parquet"))[0]
+
+
+def _episodes_path(root: Path) -> Path:
+    return sorted((root / "meta" / "episodes").glob("*/*.parquet"))[0]
+
+
+def _edit_parquet(path: Path, edit) -> None:
+    import pyarrow.parquet as pq
+
+    pq.write_table(edit(pq.read_table(path)), path)
+
+
+def _set_column(name: str, make):
+    """An edit replacing column `name` of a table by `make(values as numpy, table)`."""
+    import pyarrow as pa
+
+    def edit(table):
+        column = table.column(name)
+        values = np.array(column.to_pylist())
+        new = make(values, table)
+        new = new if isinstance(new, pa.Array) else pa.array(new)
+        return table.set_column(table.schema.get_field_index(name), name, new)
+
+    return edit
+
+
+def _vectors(values: np.ndarray, dtype=np.float32):
+    import pyarrow as pa
+
+    values = np.asarray(values, dtype=dtype)
+    return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), values.shape[1])
+
+
+def _float_lists(rows: list):
+    import pyarrow as pa
+
+    return pa.array([None if r is None else list(r) for r in rows], type=pa.list_(pa.float32()))
+
+
+def _with_value(values: np.ndarray, row: int, col: int, value: float) -> np.ndarray:
+    values = values.astype(np.float32)
+    values[row, col] = value
+    return values
+
+
+TAMPERED = {
+    # name: (file edited, its edit, phrases of the error, which must also name the file)
+    "NaN action": (
+        "data",
+        _set_column("action", lambda v, t: _vectors(_with_value(v, 4, 1, np.nan))),
+        ["NaN/Inf values in action", "first at index 4"],
+    ),
+    "Inf state": (
+        "data",
+        _set_column("observation.state", lambda v, t: _vectors(_with_value(v, 7, 0, -np.inf))),
+        ["NaN/Inf values in observation.state", "first at index 7"],
+    ),
+    "float64 action": (
+        "data",
+        _set_column("action", lambda v, t: _vectors(v, np.float64)),
+        ["column action holds double values, but meta/info.json declares float32"],
+    ),
+    "action of 3 values": (
+        "data",
+        _set_column("action", lambda v, t: _vectors(np.pad(v, ((0, 0), (0, 1))))),
+        ["column action holds lists of 3 values, but meta/info.json declares shape (2,)"],
+    ),
+    "a state row of 4 values": (
+        "data",
+        _set_column(
+            "observation.state", lambda v, t: _float_lists([r if i != 2 else r[:4] for i, r in enumerate(v)])
+        ),
+        ["column observation.state (row group 0) holds 70 values for its 12 rows, not 6 per row"],
+    ),
+    "a missing action": (
+        "data",
+        _set_column("action", lambda v, t: _float_lists([None if i == 3 else r for i, r in enumerate(v)])),
+        ["column action (row group 0) holds 23 values for its 12 rows, not 2 per row"],
+    ),
+    "no episode_index column": (
+        "data",
+        lambda t: t.remove_column(t.schema.get_field_index("episode_index")),
+        ["lacks the column episode_index that meta/info.json declares"],
+    ),
+    "a frame in another episode": (
+        "data",
+        _set_column("episode_index", lambda v, t: np.where(np.arange(len(v)) == 5, 0, v)),
+        ["column episode_index is 0 at frame 5", "meta/episodes places that frame in episode 1"],
+    ),
+    "index with a duplicate": (
+        "data",
+        _set_column("index", lambda v, t: np.where(np.arange(len(v)) == 6, 5, v)),
+        ["column index does not number the frames 0..11"],
+    ),
+    "episodes meta bounds": (
+        "episodes",
+        _set_column("dataset_to_index", lambda v, t: v + np.array([1, 0, 0])),
+        ["columns dataset_from_index / dataset_to_index do not tile the 12 frames"],
+    ),
+    "episodes meta of another episode": (
+        "episodes",
+        _set_column("episode_index", lambda v, t: v[::-1].copy()),
+        ["column episode_index is 0 at frame 0", "places that frame in episode 2"],
+    ),
+    "info: one more episode": (
+        "info",
+        lambda info: info.update(total_episodes=4),
+        ["declares 4 episodes but", "lists 3"],
+    ),
+    "info: more frames": (
+        "info",
+        lambda info: info.update(total_frames=13),
+        ["meta/info.json declares 13 frames but its data files hold 12"],
+    ),
+    "info: action shape": (
+        "info",
+        lambda info: info["features"]["action"].update(shape=[3]),
+        ["column action holds lists of 2 values, but meta/info.json declares shape (3,)"],
+    ),
+    "info: state dtype": (
+        "info",
+        lambda info: info["features"]["observation.state"].update(dtype="float64"),
+        ["column observation.state holds float values, but meta/info.json declares float64"],
+    ),
+    "info: huge frame count": (
+        "info",
+        lambda info: info.update(total_frames=10**12),
+        ["declares 1000000000000 frames", "more than its data files'"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(TAMPERED))
+def test_tampered_dataset_is_one_error_naming_file_and_column(case, tmp_path, synthetic_dataset):
+    where, edit, phrases = TAMPERED[case]
+    root = _copy(synthetic_dataset, tmp_path / "tampered")
+    path = {"data": _data_path(root), "episodes": _episodes_path(root), "info": root / "meta" / "info.json"}
+    if where == "info":
+        _edit_info(root, edit)
+    else:
+        _edit_parquet(path[where], edit)
+    with pytest.raises(DatasetError) as e:
+        load_expert_transitions(root, trim_at_success=False)
+    message = str(e.value)
+    assert "\n" not in message
+    named = str(path[where]) if where != "episodes" else str(root / "meta" / "episodes")
+    assert named in message or str(path["data"]) in message or str(root / "meta" / "info.json") in message, (
+        message
+    )
+    for phrase in phrases:
+        assert phrase in message, message
+
+
+def test_tampered_dataset_stops_train_and_conversion_before_anything_is_written(
+    tmp_path, synthetic_dataset, capsys
+):
+    from lerobot_drail.data.writer import write_atomically
+    from lerobot_drail.scripts import train as train_cmd
+
+    root = _copy(synthetic_dataset, tmp_path / "tampered")
+    _edit_parquet(_data_path(root), TAMPERED["NaN action"][1])
+    run = tmp_path / "run"
+    argv = [
+        "--config_path=configs/maze/bc.yaml",
+        f"--dataset.root={root}",
+        f"--output_dir={run}",
+        "--epochs=1",
+    ]
+    with pytest.raises(SystemExit) as exc:
+        train_cmd.main(argv)
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("error:")]
+    assert exc.value.code == 2 and len(errors) == 1 and "Traceback" not in err, err
+    assert str(_data_path(root)) in errors[0] and "NaN/Inf values in action" in errors[0]
+    assert not (run / "checkpoints").exists() and not (run / "metrics.jsonl").exists()
+
+    # A converter whose output does not pass the loaders' check never replaces anything.
+    target = tmp_path / "converted"
+    with pytest.raises(DatasetError, match="NaN/Inf values in action"):
+        write_atomically(target, lambda tmp: shutil.copytree(root, tmp))
+    assert not target.exists() and _leftovers(tmp_path) == []

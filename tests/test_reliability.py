@@ -4,6 +4,7 @@ writer, corrupt or foreign artefacts (one `error:` line, exit 2, nothing changed
 import hashlib
 import json
 import os
+import resource
 import shutil
 import signal
 import subprocess
@@ -496,3 +497,130 @@ def test_resume_config_check_ignores_fields_a_checkpoint_predates(maze_dataset, 
     path.write_text(json.dumps(saved))
     with pytest.raises(ValueError, match=r"reward_model\.\w+: <unset> there"):
         check_same_config(tmp_path / "ck", cfg)
+
+
+# --- a full disk: one error line naming the path, the previous output intact -------------------
+
+FILE_SIZE_LIMIT = 16 << 10  # bytes: above the lock and metrics files, below weights and parquet files
+
+
+def run_with_file_size_limit(module: str, args: list[str], limit: int = FILE_SIZE_LIMIT) -> tuple[int, str]:
+    """`python -m lerobot_drail.scripts.<module> args` in a real child process whose files may
+    not grow past `limit` bytes (RLIMIT_FSIZE), as on a full disk; SIGXFSZ is ignored, so an
+    over-long write fails with EFBIG instead of killing the process. Returns (exit status, stderr)."""
+
+    def limit_file_size() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.run(
+        [sys.executable, "-m", f"lerobot_drail.scripts.{module}", *args],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        preexec_fn=limit_file_size,
+        timeout=900,
+    )
+    return proc.returncode, proc.stderr
+
+
+def assert_one_no_space_error(code: int, stderr: str, path: Path) -> str:
+    errors = [line for line in stderr.splitlines() if line.startswith("error:")]
+    assert code == 2 and len(errors) == 1 and "Traceback" not in stderr, stderr[-3000:]
+    assert str(path) in errors[0] and "file too large" in errors[0], errors[0]
+    return errors[0]
+
+
+def test_a_full_disk_during_a_checkpoint_keeps_the_previous_one(base_run, maze_dataset, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(base_run, run, symlinks=True)
+    before = snapshot(run / CK)
+    code, stderr = run_with_file_size_limit("train", [*cli_args({}, maze_dataset, run), "--resume=true"])
+    line = assert_one_no_space_error(code, stderr, run / "checkpoints" / "000000768")
+    assert "keeps its checkpoint 000000512" in line and "--resume=true" in line, line
+    assert os.readlink(run / "checkpoints" / "last") == "000000512"
+    assert snapshot(run / CK) == before and not list((run / "checkpoints").glob(".tmp-*"))
+    train(tiny_config(maze_dataset, run, resume="true"))  # once there is space, it continues from there
+    assert os.readlink(run / "checkpoints" / "last") == "000000768"
+
+
+def test_a_full_disk_during_a_conversion_keeps_the_previous_dataset(tmp_path):
+    from test_convert_original import original_dict
+
+    from lerobot_drail.data.load import load_expert_transitions
+
+    source, root = tmp_path / "maze.pt", tmp_path / "datasets" / "maze"
+    torch.save(original_dict(), source)
+    args = ["--task=maze", f"--source={source}", f"--root={root}"]
+    assert run_with_file_size_limit("convert", args, limit=1 << 30)[0] == 0
+    before = load_expert_transitions(root, trim_at_success=False)
+    files = snapshot(root)
+    torch.save(original_dict(seed=1), source)
+    code, stderr = run_with_file_size_limit("convert", [*args, "--overwrite=true"])
+    line = assert_one_no_space_error(code, stderr, root)
+    assert f"the dataset at {root} is unchanged" in line, line
+    assert snapshot(root) == files and sorted(p.name for p in root.parent.iterdir()) == ["maze"]
+    assert torch.equal(load_expert_transitions(root, trim_at_success=False).obs, before.obs)
+
+
+def test_a_full_disk_during_a_publication_keeps_the_previous_repo(tmp_path):
+    from lerobot_drail.checkpoint import resolve_checkpoint
+
+    checkpoint, hub_dir = published_checkpoint(tmp_path), tmp_path / "hub"
+    repo = hub_dir / "me" / "maze_drail"
+    code, stderr = run_with_file_size_limit("push", push_args(checkpoint, hub_dir), limit=1 << 30)
+    assert code == 0, stderr
+    before = snapshot(repo)
+    code, stderr = run_with_file_size_limit("push", push_args(checkpoint, hub_dir))
+    line = assert_one_no_space_error(code, stderr, repo)
+    assert f"the repo at {repo} is unchanged" in line, line
+    assert snapshot(repo) == before and sorted(p.name for p in repo.parent.iterdir()) == ["maze_drail"]
+    resolve_checkpoint(repo)  # still a complete, loadable repo
+
+
+def test_no_space_is_recognised_from_a_real_full_device(tmp_path):
+    from lerobot_drail.files import NoSpaceError, no_space_reason, reporting_full_disk
+
+    with (
+        pytest.raises(
+            NoSpaceError, match="cannot write /dev/full: no space left on device .*; nothing changed"
+        ),
+        reporting_full_disk("/dev/full", "nothing changed"),
+        open("/dev/full", "w") as f,
+    ):
+        f.write("x" * 100_000)
+        f.flush()
+    assert no_space_reason(OSError(5, "Input/output error")) is None
+
+
+# --- fuzzed inputs -------------------------------------------------------------------------------
+
+
+def test_fuzzed_inputs_are_converted_or_refused_cleanly(tmp_path):
+    """20 seeded mutations of a valid original file through `lerobot-drail-convert --source` and
+    20 of a valid dataset through `lerobot-drail-train` (two whole runs, the rest its pre-flight),
+    each in a child process with 1 GiB more address space than it starts with: every one is
+    converted or loaded correctly or refused with one error line (scripts/bench/fuzz_inputs.py;
+    the 1000 + 1000 campaign is results/fuzz_inputs/README.md)."""
+    out = tmp_path / "README.md"
+    env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    args = [
+        "--cases=20",
+        "--seed=0",
+        "--timeout-s=600",
+        "--full-train-every=10",
+        f"--work={tmp_path / 'work'}",
+    ]
+    proc = subprocess.run(
+        [sys.executable, "scripts/bench/fuzz_inputs.py", *args, f"--out={out}"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=3600,
+    )
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+    report = out.read_text()
+    assert "| pt | 20 |" in report and "| dataset | 20 |" in report and "**Violations: 0.**" in report, report

@@ -182,3 +182,27 @@ def test_reward_model_path_accepts_run_and_checkpoint_folders(tmp_path, trained_
     shutil.copytree(step / "pretrained_model", bare)
     with pytest.raises(FileNotFoundError, match="no reward model"):
         score_cmd.resolve_reward_dir(str(bare), None)
+
+
+def test_a_tampered_dataset_is_one_error_naming_its_file_and_column(tmp_path, capsys, random_dataset):
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    config = DrailConfig(hidden_dims=[8], device="cpu")
+    config.set_dims(6, 2)
+    DrailRewardModel(config).save_pretrained(tmp_path / "reward")
+    dataset = tmp_path / "tampered"
+    shutil.copytree(random_dataset, dataset)
+    data = sorted((dataset / "data").glob("*/*.parquet"))[0]
+    table = pq.read_table(data)
+    actions = np.array(table.column("action").to_pylist(), dtype=np.float32)
+    actions[9, 0] = np.inf
+    column = pa.FixedSizeListArray.from_arrays(pa.array(actions.reshape(-1)), 2)
+    pq.write_table(table.set_column(table.schema.get_field_index("action"), "action", column), data)
+    out = tmp_path / "scored"
+    code, _, err = _score(capsys, tmp_path / "reward", dataset, out)
+    assert code == 2 and err.startswith("error:") and err.count("\n") == 1, err
+    assert str(data) in err and "NaN/Inf values in action (1 frames, first at index 9)" in err, err
+    assert not out.exists()

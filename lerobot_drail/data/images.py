@@ -61,8 +61,17 @@ def decode_images(column: pa.ChunkedArray | pa.Array, shape: tuple[int, int, int
         data = row.get("bytes") if isinstance(row, dict) else None
         if not data:
             raise ValueError(f"frame {i} has no embedded image bytes")
-        with Image.open(io.BytesIO(data)) as img:
-            array = np.asarray(img)
+        try:
+            with Image.open(io.BytesIO(data)) as img:
+                # The header, read first, says what decoding allocates: check it before decoding.
+                if img.format != "PNG" or img.size != (w, h) or img.mode != _MODES.get(c):
+                    raise ValueError(
+                        f"frame {i} is a {img.format} {img.mode} image of {img.size[0]}x{img.size[1]}, "
+                        f"expected a PNG {_MODES.get(c)} image of {w}x{h}"
+                    )
+                array = np.asarray(img)
+        except (OSError, SyntaxError, Image.DecompressionBombError) as e:  # PIL's errors for bad image data
+            raise ValueError(f"frame {i} is not a readable PNG image ({e})") from None
         if array.ndim == 2:
             array = array[..., None]
         if array.shape != (h, w, c) or array.dtype != np.uint8:

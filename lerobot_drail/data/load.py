@@ -1,8 +1,20 @@
-"""Load an expert LeRobotDataset v3 folder into tensors, in one pass.
+"""Load an expert LeRobotDataset v3 folder into tensors, in one pass, after checking it.
 
 The parquet files are read directly with pyarrow, which needs neither LeRobot's reader nor the
-network. The layout read is the one
-`LeRobotDataset` writes (`meta/info.json`, `data/chunk-*/file-*.parquet`).
+network. The layout read is the one `LeRobotDataset` writes (`meta/info.json`,
+`meta/episodes/chunk-*/file-*.parquet`, `data/chunk-*/file-*.parquet`).
+
+`check_dataset` checks a dataset before anything is computed on it, vectorised over the
+columns it reads (the observation, `action`, `episode_index`, `index` and, when trimming,
+`next.success`): `meta/info.json` must declare features, frame and episode counts that its data
+can hold (frames decoding to at most `DECODED_RATIO` times the data files' bytes); every data
+and episodes file's footer and page headers must stay inside the file's bytes
+(`lerobot_drail.data.parquet_pages`, before arrow decodes anything); every column must have the
+dtype and shape `meta/info.json` declares, no nulls, and finite values; `index` must number the
+frames 0..N-1; and every frame's `episode_index` must be the episode `meta/episodes` places it in.
+Anything else is one `DatasetError` naming the file and the column. `lerobot-drail-train` (through
+`load_expert_transitions`), `lerobot-drail-score` and the converters' verification of what they
+wrote all check through it.
 """
 
 from __future__ import annotations
@@ -10,22 +22,32 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import torch
 from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_drail.data.images import IMAGE_KEY, decode_images
+from lerobot_drail.data.parquet_pages import PageBoundsError, check_column_pages
+from lerobot_drail.files import one_line
 
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec
 
 
 SUCCESS_KEY = "next.success"
+EPISODE_COLUMNS = ("episode_index", "dataset_from_index", "dataset_to_index")
+# The columns' frames may decode to at most this many times the data files' bytes (or
+# MIN_DECODED_BYTES): real datasets of float vectors or PNG frames decode to a few times theirs.
+DECODED_RATIO = 64
+MIN_DECODED_BYTES = 64 << 20
+_ARROW_TYPES = {"float32": pa.float32(), "float64": pa.float64(), "int64": pa.int64(), "bool": pa.bool_()}
+_ITEM_BYTES = {"float32": 4, "float64": 8, "int64": 8, "bool": 1, "image": 1}
 
 
 class DatasetError(ValueError):
@@ -48,6 +70,19 @@ class ExpertTransitions:
         return self.obs.shape[0]
 
 
+@dataclass
+class CheckedDataset:
+    """A dataset's frames as `check_dataset` read and checked them, in `index` order."""
+
+    root: Path
+    info: dict[str, Any]
+    obs_key: str
+    obs: np.ndarray  # [N, obs_dim] float32; pixel tasks: [N, C, H, W] uint8
+    actions: np.ndarray  # [N, action_dim] float32
+    episode_index: np.ndarray  # [N] int64
+    success: np.ndarray | None  # [N] bool, when read
+
+
 def default_repo_id(root: Path | str) -> str:
     """The repo id used for a local dataset folder when none is given."""
     return f"local/{Path(root).resolve().name}"
@@ -62,7 +97,7 @@ def load_expert_transitions(
     fraction: float = 1.0,
     fraction_seed: int = 0,
 ) -> ExpertTransitions:
-    """Read the expert dataset at `root` into tensors.
+    """Read the expert dataset at `root` into tensors (checked by `check_dataset` first).
 
     With `trim_at_success`, each episode is cut after its first frame whose `next.success` is
     true (that frame included) and episodes that never succeed are dropped; otherwise the data
@@ -76,50 +111,11 @@ def load_expert_transitions(
     if max_transitions is not None and max_transitions <= 0:
         raise DatasetError(f"max_transitions must be positive, got {max_transitions}")
     check_fraction(fraction)
-    info = _read_info(root, task)
-    features = info.get("features", {})
-    is_image = task.is_image if task is not None else IMAGE_KEY in features and OBS_STATE not in features
-    obs_key = IMAGE_KEY if is_image else OBS_STATE
-    required = [obs_key, ACTION, "episode_index", "index"] + ([SUCCESS_KEY] if trim_at_success else [])
-    missing = [key for key in required if key not in features]
-    if missing:
-        raise DatasetError(f"dataset {root} lacks the required feature(s) {', '.join(missing)}")
-    image_shape = _image_shape(root, features, task) if is_image else None
-    obs_dim = None if is_image else _feature_dim(root, features, OBS_STATE)
-    action_dim = _feature_dim(root, features, ACTION)
-    if task is not None:
-        for key, dim, expected in (
-            (OBS_STATE, obs_dim, None if is_image else task.obs_dim),
-            (ACTION, action_dim, task.action_dim),
-        ):
-            if dim != expected:
-                raise DatasetError(
-                    f"dataset {root} has {key} of dim {dim} but task {task.name} expects {expected}"
-                )
-
-    table = _read_frames(root, required, info)
-    if is_image:
-        try:
-            obs = decode_images(table.column(IMAGE_KEY), image_shape)
-        except ValueError as e:
-            raise DatasetError(f"dataset {root} has unreadable {IMAGE_KEY} frames: {e}") from None
-    else:
-        obs = _matrix(root, table, OBS_STATE, obs_dim)
-    actions = _matrix(root, table, ACTION, action_dim)
-    episode = table.column("episode_index").to_numpy().astype(np.int64)
-    for key, values in ((OBS_STATE, None if is_image else obs), (ACTION, actions)):
-        if values is None:
-            continue
-        bad = ~np.isfinite(values).all(axis=1)
-        if bad.any():
-            raise DatasetError(
-                f"dataset {root} has NaN/Inf values in {key} ({int(bad.sum())} frames, first at index {int(np.argmax(bad))})"
-            )
-
+    data = check_dataset(root, task, with_success=trim_at_success)
+    episode = data.episode_index
     keep = np.ones(len(episode), dtype=bool)
     if trim_at_success:
-        success = table.column(SUCCESS_KEY).to_numpy(zero_copy_only=False).reshape(len(episode), -1)[:, 0]
-        keep = _until_first_success(episode, success.astype(bool))
+        keep = _until_first_success(episode, data.success)
     if max_transitions is not None:
         keep &= np.cumsum(keep) <= max_transitions
     if fraction < 1.0:
@@ -132,14 +128,122 @@ def load_expert_transitions(
         raise DatasetError(f"dataset {root} has no transitions left after trimming{why}")
 
     episode = episode[keep]
+    fps = data.info.get("fps")
     return ExpertTransitions(
-        obs=torch.from_numpy(obs[keep]),
-        actions=torch.from_numpy(actions[keep]),
+        obs=torch.from_numpy(data.obs[keep]),
+        actions=torch.from_numpy(data.actions[keep]),
         episode_index=torch.from_numpy(episode),
         n_episodes=int(len(np.unique(episode))),
         root=root,
         repo_id=repo_id or default_repo_id(root),
-        fps=info.get("fps"),
+        fps=fps if isinstance(fps, int) else None,
+    )
+
+
+def check_dataset(
+    root: Path | str, task: TaskSpec | None = None, with_success: bool = False
+) -> CheckedDataset:
+    """Check the dataset at `root` (see the module docstring) and return its frames; with
+    `task`, its observation and action shapes must be the task's; with `with_success`, it must
+    have `next.success`. Raises `DatasetError` naming the file and the column."""
+    root = Path(root)
+    info = _read_info(root, task)
+    features = info["features"]
+    is_image = task.is_image if task is not None else IMAGE_KEY in features and OBS_STATE not in features
+    obs_key = IMAGE_KEY if is_image else OBS_STATE
+    required = [obs_key, ACTION, "episode_index", "index"] + ([SUCCESS_KEY] if with_success else [])
+    missing = [key for key in required if key not in features]
+    if missing:
+        raise DatasetError(f"dataset {root} lacks the required feature(s) {', '.join(missing)}")
+    for key, dtypes in (
+        (obs_key, ("image",) if is_image else ("float32", "float64")),
+        (ACTION, ("float32", "float64")),
+        ("episode_index", ("int64",)),
+        ("index", ("int64",)),
+        (SUCCESS_KEY, ("bool",)),
+    ):
+        if key in required and features[key].get("dtype") not in dtypes:
+            raise DatasetError(
+                f"{root / 'meta' / 'info.json'} declares {key} of dtype {features[key].get('dtype')!r}, "
+                f"expected {' or '.join(dtypes)}"
+            )
+
+    image_shape = _image_shape(root, features, task) if is_image else None
+    shapes = {
+        key: image_shape if key == IMAGE_KEY else _feature_shape(root, features, key) for key in required
+    }
+    if task is not None:
+        for key, shape, expected in (
+            (OBS_STATE, None if is_image else shapes[OBS_STATE], None if is_image else (task.obs_dim,)),
+            (ACTION, shapes[ACTION], (task.action_dim,)),
+        ):
+            if shape != expected:
+                dim = shape[0] if shape else None
+                raise DatasetError(
+                    f"dataset {root} has {key} of dim {dim} but task {task.name} expects {expected[0]}"
+                )
+    files = sorted((root / "data").glob("*/*.parquet"))
+    if not files:
+        raise DatasetError(f"dataset {root} has no data files (data/*/*.parquet)")
+    frames = info["total_frames"]
+    frame_bytes = sum(int(np.prod(shapes[key])) * _ITEM_BYTES[features[key]["dtype"]] for key in required)
+    data_bytes = sum(f.stat().st_size for f in files)
+    if frames * frame_bytes > max(MIN_DECODED_BYTES, DECODED_RATIO * data_bytes):
+        raise DatasetError(
+            f"{root / 'meta' / 'info.json'} declares {frames} frames of {frame_bytes} bytes, more than its "
+            f"data files' {data_bytes} bytes can hold"
+        )
+    opened = [_open_checked(f, required, features, shapes) for f in files]
+    rows = sum(parquet.metadata.num_rows for parquet in opened)
+    if rows != frames:
+        raise DatasetError(
+            f"dataset {root} is incomplete: {root / 'meta' / 'info.json'} declares {frames} frames but its data "
+            f"files hold {rows}"
+        )
+    tables = [
+        _read_checked(f, parquet, required, features, shapes)
+        for f, parquet in zip(files, opened, strict=True)
+    ]
+    try:
+        table = pa.concat_tables(tables)
+    except pa.ArrowInvalid as e:
+        raise DatasetError(
+            f"dataset {root}: its data files disagree on their columns ({one_line(e)[:200]})"
+        ) from None
+    file_of_row = np.repeat(np.arange(len(files)), [t.num_rows for t in tables])
+    index = table.column("index").to_numpy()
+    order = np.argsort(index, kind="stable")
+    misplaced = np.flatnonzero(index[order] != np.arange(rows))
+    if len(misplaced):
+        frame = order[misplaced[0]]
+        raise DatasetError(
+            f"{files[file_of_row[frame]]}: column index does not number the frames 0..{rows - 1} "
+            f"(index {int(index[frame])} where {int(misplaced[0])} belongs)"
+        )
+    if not (order == np.arange(rows)).all():
+        table, file_of_row = table.take(pa.array(order)), file_of_row[order]
+    episode = table.column("episode_index").to_numpy()
+    _check_episodes(root, info, episode, files, file_of_row)
+
+    if is_image:
+        try:
+            obs = decode_images(table.column(IMAGE_KEY), image_shape)
+        except ValueError as e:
+            raise DatasetError(f"dataset {root} has unreadable {IMAGE_KEY} frames: {e}") from None
+    else:
+        obs = _matrix(table, OBS_STATE, shapes[OBS_STATE][0])
+    success = None
+    if with_success:
+        success = table.column(SUCCESS_KEY).combine_chunks()
+        success = (success.flatten() if _is_list(success.type) else success).to_numpy(zero_copy_only=False)
+    return CheckedDataset(
+        root=root,
+        info=info,
+        obs_key=obs_key,
+        obs=obs,
+        actions=_matrix(table, ACTION, shapes[ACTION][0]),
+        episode_index=episode.astype(np.int64),
+        success=None if success is None else success.astype(bool),
     )
 
 
@@ -155,7 +259,7 @@ def _image_shape(root: Path, features: dict, task: TaskSpec | None) -> tuple[int
     """The (H, W, C) shape of the image feature, checked against the task's (C, H, W)."""
     feature = features[IMAGE_KEY]
     shape = feature.get("shape")
-    if feature.get("dtype") != "image" or not isinstance(shape, list | tuple) or len(shape) != 3:
+    if feature.get("dtype") != "image" or not _is_shape(shape) or len(shape) != 3:
         raise DatasetError(
             f"dataset {root} has {IMAGE_KEY} of dtype {feature.get('dtype')!r} and shape {shape}, expected an (H, W, C) image"
         )
@@ -187,42 +291,199 @@ def _read_info(root: Path, task: TaskSpec | None) -> dict:
         raise DatasetError(
             f"{root} is not a LeRobot v3 dataset (codebase_version {version!r}, expected {CODEBASE_VERSION!r})"
         )
+    features = info.get("features")
+    if not isinstance(features, dict) or not all(isinstance(f, dict) for f in features.values()):
+        raise DatasetError(
+            f"{info_path}: features is not a mapping of feature names to their dtype and shape"
+        )
+    for key in ("total_frames", "total_episodes"):
+        if not _is_count(info.get(key)):
+            raise DatasetError(f"{info_path}: {key} is {info.get(key)!r}, expected a count")
     return info
 
 
-def _feature_dim(root: Path, features: dict, key: str) -> int:
+def _is_count(value: Any) -> bool:
+    return type(value) is int and value >= 0
+
+
+def _is_shape(shape: Any) -> bool:
+    return isinstance(shape, list | tuple) and bool(shape) and all(type(n) is int and n > 0 for n in shape)
+
+
+def _feature_shape(root: Path, features: dict, key: str) -> tuple[int, ...]:
+    """A vector feature's shape, (dim,) (scalars are (1,))."""
     shape = features[key].get("shape")
-    if not isinstance(shape, list | tuple) or len(shape) != 1:
+    if not _is_shape(shape) or len(shape) != 1:
         raise DatasetError(f"dataset {root} has {key} of shape {shape}, expected a 1-D vector")
-    return int(shape[0])
+    return (shape[0],)
 
 
-def _read_frames(root: Path, columns: list[str], info: dict) -> pa.Table:
-    files = sorted((root / "data").glob("*/*.parquet"))
-    if not files:
-        raise DatasetError(f"dataset {root} has no data files (data/*/*.parquet)")
+def _is_list(arrow_type: pa.DataType) -> bool:
+    return (
+        pa.types.is_list(arrow_type)
+        or pa.types.is_large_list(arrow_type)
+        or pa.types.is_fixed_size_list(arrow_type)
+    )
+
+
+def _column_type_problem(arrow_type: pa.DataType, dtype: str, shape: tuple[int, ...]) -> str | None:
+    """Why a parquet column of `arrow_type` cannot hold a feature of `dtype` and `shape` (None
+    when it can): a vector of dim d is a list of d values (a fixed-size list, or a scalar for
+    d = 1); an image a struct of its PNG `bytes`."""
+    if dtype == "image":
+        ok = pa.types.is_struct(arrow_type) and arrow_type.get_field_index("bytes") >= 0
+        ok = ok and pa.types.is_binary(arrow_type.field("bytes").type)
+        return None if ok else f"is {arrow_type}, not an image (a struct of PNG bytes)"
+    expected = _ARROW_TYPES[dtype]
+    if _is_list(arrow_type):
+        value_type = arrow_type.value_type
+        if pa.types.is_fixed_size_list(arrow_type) and arrow_type.list_size != shape[0]:
+            return f"holds lists of {arrow_type.list_size} values, but meta/info.json declares shape {shape}"
+    elif shape == (1,):
+        value_type = arrow_type
+    else:
+        return f"is {arrow_type}, not lists of {shape[0]} {dtype} values"
+    if value_type != expected:
+        return f"holds {value_type} values, but meta/info.json declares {dtype}"
+    return None
+
+
+def _open_checked(
+    path: Path, columns: list[str], features: dict, shapes: dict[str, tuple[int, ...]]
+) -> pq.ParquetFile:
+    """The data file `path`, its `columns` checked against their declared dtype and shape, and
+    their chunks and pages against the file's bytes (nothing is decoded)."""
     try:
-        table = pa.concat_tables([pq.read_table(f, columns=columns) for f in files])
-    except (pa.ArrowException, OSError) as e:
-        raise DatasetError(f"dataset {root} has unreadable data files: {e}") from None
-    total = info.get("total_frames")
-    if total is not None and table.num_rows != total:
-        raise DatasetError(
-            f"dataset {root} is incomplete: meta/info.json declares {total} frames but data/ holds {table.num_rows}"
+        parquet = pq.ParquetFile(path)
+        schema = parquet.schema_arrow
+    except (pa.ArrowMemoryError, MemoryError):
+        raise
+    except (pa.ArrowException, OSError, ValueError) as e:
+        raise DatasetError(f"{path} is not a readable parquet file: {one_line(e)[:200]}") from None
+    for key in columns:
+        if schema.get_field_index(key) < 0:
+            raise DatasetError(f"{path} lacks the column {key} that meta/info.json declares")
+        arrow_type = schema.field(key).type
+        problem = _column_type_problem(arrow_type, features[key]["dtype"], shapes[key])
+        if problem:
+            raise DatasetError(f"{path}: column {key} {problem}")
+        try:
+            check_column_pages(str(path), parquet, key, shapes[key][0] if _is_list(arrow_type) else 1)
+        except PageBoundsError as e:
+            raise DatasetError(f"refusing {path}: {e}") from None
+    return parquet
+
+
+def _read_checked(
+    path: Path,
+    parquet: pq.ParquetFile,
+    columns: list[str],
+    features: dict,
+    shapes: dict[str, tuple[int, ...]],
+) -> pa.Table:
+    """The `columns` of the checked data file `path`: no nulls, the declared number of values
+    in every row, finite float values."""
+    try:
+        table = parquet.read(columns=columns)
+    except (pa.ArrowMemoryError, MemoryError):
+        raise
+    except (pa.ArrowException, OSError, ValueError) as e:
+        raise DatasetError(f"{path} has unreadable data: {one_line(e)[:200]}") from None
+    for key in columns:
+        column = table.column(key).combine_chunks()
+        values = column.flatten() if _is_list(column.type) else column
+        missing = (
+            column.null_count
+            + (column.field("bytes") if features[key]["dtype"] == "image" else values).null_count
         )
+        if missing:
+            raise DatasetError(f"{path}: column {key} has {missing} missing values")
     index = table.column("index").to_numpy()
-    if len(index) > 1 and not (np.diff(index) > 0).all():
-        table = table.take(pa.array(np.argsort(index, kind="stable")))
+    for key in columns:
+        column = table.column(key).combine_chunks()
+        if pa.types.is_list(column.type) or pa.types.is_large_list(column.type):
+            lengths = pc.list_value_length(column).to_numpy(zero_copy_only=False)
+            wrong = np.flatnonzero(lengths != shapes[key][0])
+            if len(wrong):
+                raise DatasetError(
+                    f"{path}: column {key} has a row of {int(lengths[wrong[0]])} values where meta/info.json "
+                    f"declares {shapes[key][0]} (index {index[int(wrong[0])]})"
+                )
+        values = column.flatten() if _is_list(column.type) else column
+        if pa.types.is_floating(values.type):
+            finite = np.isfinite(values.to_numpy(zero_copy_only=False)).reshape(len(column), -1).all(axis=1)
+            if not finite.all():
+                bad = np.flatnonzero(~finite)
+                raise DatasetError(
+                    f"{path} has NaN/Inf values in {key} ({len(bad)} frames, first at index {index[int(bad[0])]})"
+                )
     return table
 
 
-def _matrix(root: Path, table: pa.Table, key: str, dim: int) -> np.ndarray:
+def _check_episodes(
+    root: Path, info: dict, episode: np.ndarray, files: list[Path], file_of_row: np.ndarray
+) -> None:
+    """Every frame's `episode_index` is the episode `meta/episodes` places it in (each episode
+    `dataset_from_index`..`dataset_to_index`, together tiling the frames), and the episodes are
+    the `total_episodes` of `meta/info.json`."""
+    episode_files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
+    if not episode_files:
+        raise DatasetError(f"dataset {root} has no episodes metadata (meta/episodes/*/*.parquet)")
+    tables = []
+    for path in episode_files:
+        try:
+            parquet = pq.ParquetFile(path)
+            for key in EPISODE_COLUMNS:
+                field = parquet.schema_arrow.field(key) if key in parquet.schema_arrow.names else None
+                if field is None or field.type != pa.int64():
+                    what = "lacks the column" if field is None else f"has {field.type} in the column"
+                    raise DatasetError(f"{path} {what} {key} (expected int64)")
+                check_column_pages(str(path), parquet, key, 1)
+            tables.append(parquet.read(columns=list(EPISODE_COLUMNS)))
+        except PageBoundsError as e:
+            raise DatasetError(f"refusing {path}: {e}") from None
+        except (pa.ArrowMemoryError, MemoryError):
+            raise
+        except (pa.ArrowException, OSError, ValueError) as e:
+            if isinstance(e, DatasetError):
+                raise
+            raise DatasetError(f"{path} is not a readable parquet file: {one_line(e)[:200]}") from None
+    table = pa.concat_tables(tables)
+    columns = {key: table.column(key).to_numpy(zero_copy_only=False) for key in EPISODE_COLUMNS}
+    where = f"{root / 'meta' / 'episodes'}"
+    if any(table.column(key).null_count for key in EPISODE_COLUMNS):
+        raise DatasetError(f"{where}: its columns {', '.join(EPISODE_COLUMNS)} have missing values")
+    if table.num_rows != info["total_episodes"]:
+        raise DatasetError(
+            f"{root / 'meta' / 'info.json'} declares {info['total_episodes']} episodes but {where} lists "
+            f"{table.num_rows}"
+        )
+    order = np.argsort(columns["dataset_from_index"], kind="stable")
+    start, stop = columns["dataset_from_index"][order], columns["dataset_to_index"][order]
+    tiles = np.concatenate([[0], stop[:-1]]) if len(stop) else np.zeros(0, dtype=np.int64)
+    broken = np.flatnonzero((start != tiles) | (stop <= start))
+    if len(stop) == 0 or len(broken) or stop[-1] != len(episode):
+        at = int(broken[0]) if len(broken) else len(stop) - 1
+        span = f" (frames {int(start[at])}..{int(stop[at])} of one)" if at >= 0 else ""
+        raise DatasetError(
+            f"{where}: columns dataset_from_index / dataset_to_index do not tile the {len(episode)} frames "
+            f"into episodes{span}"
+        )
+    expected = np.repeat(columns["episode_index"][order], stop - start)
+    wrong = np.flatnonzero(episode != expected)
+    if len(wrong):
+        frame = int(wrong[0])
+        raise DatasetError(
+            f"{files[file_of_row[frame]]}: column episode_index is {int(episode[frame])} at frame {frame}, "
+            f"but {where} places that frame in episode {int(expected[frame])}"
+        )
+
+
+def _matrix(table: pa.Table, key: str, dim: int) -> np.ndarray:
+    """A checked vector column as float32 [N, dim]."""
     column = table.column(key).combine_chunks()
     # LeRobot stores a feature of shape (1,) as a plain scalar column, wider ones as lists.
-    is_list = pa.types.is_list(column.type) or pa.types.is_fixed_size_list(column.type)
-    values = (column.flatten() if is_list else column).to_numpy(zero_copy_only=False)
-    if column.null_count or values.size != len(column) * dim:
-        raise DatasetError(f"dataset {root} has {key} rows that are missing or not of dim {dim}")
+    values = (column.flatten() if _is_list(column.type) else column).to_numpy(zero_copy_only=False)
     return values.astype(np.float32).reshape(len(column), dim)
 
 

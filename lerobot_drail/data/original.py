@@ -10,6 +10,9 @@ Format (one file per task and data level, e.g. `maze2d_100.pt`): a dict of tenso
 
 float32 and float64 files are accepted; the dataset stores float32. Files are opened with
 torch's weights-only loader only, so a file whose pickle would run code is rejected, never run.
+Before torch reads anything, the file is checked against the bytes it holds
+(`check_archive_bounds`): its zip directory, then every tensor its pickle would rebuild, so
+that nothing loaded or computed from it can take more memory than the file's own bytes.
 Transitions after the last `done` (an episode cut off by a size limit) are dropped with a
 warning. `next_obs` is validated but not stored: the dataset keeps the observation before
 each action, like a recorded one. An optional `rewards` [N] key fills `next.reward` (zeros
@@ -18,8 +21,12 @@ otherwise).
 
 from __future__ import annotations
 
+import collections
 import hashlib
+import io
 import logging
+import math
+import pickle
 import zipfile
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -33,6 +40,7 @@ from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 from lerobot_drail.data.cards import cards_dir, fill_card, task_card_values
 from lerobot_drail.data.writer import Episode, write_episodes_dataset
+from lerobot_drail.files import one_line
 
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec
@@ -102,7 +110,7 @@ def _load_weights_only(path: Path) -> Any:
     # torch.save has written zip archives since torch 1.6; anything else is not such a file.
     if not zipfile.is_zipfile(path):
         raise OriginalFileError(f"{path} is not a torch archive (torch.save's zip format)")
-    _check_declared_sizes(path)
+    check_archive_bounds(path)
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:
@@ -115,30 +123,208 @@ def _load_weights_only(path: Path) -> Any:
         raise OriginalFileError(f"{path} is not a readable torch archive: {first[:200]}") from None
 
 
-def _check_declared_sizes(path: Path) -> None:
-    """Bound what loading `path` may allocate, from its zip directory alone (nothing is read).
+def check_archive_bounds(path: Path) -> None:
+    """Bound what loading `path` may allocate by the bytes it holds; nothing is loaded.
 
-    torch.save writes every member uncompressed, and torch allocates each storage at the size
-    its member declares: a compressed member (or one whose declared size is not the bytes it
-    holds) could make a few-KB file allocate gigabytes, so it is refused. Storages that
-    declare more elements than their member holds are refused by torch itself before any
-    allocation. With these checks, what the file's tensors hold is at most the file's size."""
+    First the zip directory: torch.save writes every member uncompressed, and torch allocates
+    each storage at the size its member declares, so a compressed member, a member whose
+    declared size is not the bytes it holds, duplicate member names, or members declaring more
+    bytes than the file has are refused. Then the pickle, read by `_TensorRecords` (which
+    builds nothing: it records each storage reference and tensor rebuild and refuses any other
+    object): every storage must be the member it names, of exactly `numel * itemsize` bytes,
+    and every tensor, with its storage offset, sizes and strides, must lie inside its storage
+    (`_check_tensor_record`). Expanded tensors (zero strides) and overlapping views are bounded
+    too: no tensor has more elements than its storage holds. So whatever is computed from the
+    loaded tensors is bounded by the file's size."""
+    members, prefix = _archive_members(path)
+    pickle_name = f"{prefix}data.pkl"
+    if pickle_name not in members:
+        raise OriginalFileError(f"{path} is not a readable torch archive: it has no {pickle_name}")
     try:
         with zipfile.ZipFile(path) as archive:
-            members = archive.infolist()
-    except (zipfile.BadZipFile, OSError) as e:
+            pickled = archive.read(pickle_name)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, NotImplementedError) as e:
+        raise OriginalFileError(f"{path} is not a readable torch archive: {one_line(e)[:200]}") from None
+    records = _TensorRecords(path, pickled)
+    try:
+        records.load()
+    except (OriginalFileError, MemoryError):
+        raise
+    except Exception as e:  # a malformed pickle: truncated, bad opcodes, bad arguments
+        raise OriginalFileError(
+            f"{path} is not a readable torch archive: its pickle is malformed ({one_line(e)[:200]})"
+        ) from None
+    for storage in records.storages.values():
+        member = members.get(f"{prefix}data/{storage.key}")
+        if member is None:
+            raise OriginalFileError(
+                f"refusing {path}: its pickle names storage {storage.key!r}, which it does not hold"
+            )
+        if member.file_size != storage.numel * storage.itemsize:
+            raise OriginalFileError(
+                f"refusing {path}: storage {storage.key!r} declares {storage.numel} elements of "
+                f"{storage.itemsize} bytes but its member holds {member.file_size} bytes"
+            )
+    for tensor in records.tensors:
+        _check_tensor_record(path, tensor)
+
+
+def _archive_members(path: Path) -> tuple[dict[str, zipfile.ZipInfo], str]:
+    """The zip members of `path` by name, and the archive's folder prefix (`<name>/`), checked
+    against the file's size (see `check_archive_bounds`)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            infos = archive.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
         raise OriginalFileError(f"{path} is not a readable torch archive: {e}") from None
     size = path.stat().st_size
-    for member in members:
+    members: dict[str, zipfile.ZipInfo] = {}
+    for member in infos:
         if member.compress_type != zipfile.ZIP_STORED or member.file_size != member.compress_size:
             raise OriginalFileError(
                 f"refusing {path}: its member {member.filename} declares {member.file_size} bytes from "
                 f"{member.compress_size} stored (compressed); torch.save writes uncompressed archives"
             )
-    declared = sum(member.file_size for member in members)
+        if member.filename in members:
+            raise OriginalFileError(f"refusing {path}: it holds two members named {member.filename}")
+        members[member.filename] = member
+    declared = sum(member.file_size for member in infos)
     if declared > size:
         raise OriginalFileError(
             f"refusing {path}: its members declare {declared} bytes but the file has {size}"
+        )
+    if not infos or "/" not in infos[0].filename:
+        raise OriginalFileError(f"{path} is not a readable torch archive: its members are not in one folder")
+    return members, infos[0].filename.split("/", 1)[0] + "/"
+
+
+# torch's legacy storage classes that hold plain numbers, with the bytes of one element.
+_STORAGE_ITEMSIZE = {
+    name: torch.serialization.StorageType(name).dtype.itemsize
+    for name in (
+        "DoubleStorage",
+        "FloatStorage",
+        "HalfStorage",
+        "BFloat16Storage",
+        "LongStorage",
+        "IntStorage",
+        "ShortStorage",
+        "CharStorage",
+        "ByteStorage",
+        "BoolStorage",
+        "ComplexFloatStorage",
+        "ComplexDoubleStorage",
+    )
+}
+
+
+@dataclass(frozen=True, slots=True)
+class _StorageRecord:
+    """A storage the pickle references: its member key and declared element count."""
+
+    key: str
+    itemsize: int
+    numel: int
+
+
+@dataclass(frozen=True, slots=True)
+class _TensorRecord:
+    """A tensor the pickle rebuilds: a view of `storage` (offset, sizes, strides in elements)."""
+
+    storage: _StorageRecord
+    offset: int
+    size: tuple[int, ...]
+    stride: tuple[int, ...]
+
+
+class _StorageType:
+    def __init__(self, name: str):
+        self.name, self.itemsize = name, _STORAGE_ITEMSIZE[name]
+
+
+class _TensorRecords(pickle._Unpickler):
+    """Reads a torch.save pickle without building anything: each storage reference becomes a
+    `_StorageRecord` and each tensor rebuild a `_TensorRecord`; any other global is refused
+    (nothing is imported). The pure-Python unpickler keeps its memo in a dict, so a hostile
+    memo index cannot make it allocate. Storages are cached by key as torch caches them (the
+    first reference of a key decides its size)."""
+
+    def __init__(self, path: Path, pickled: bytes):
+        super().__init__(io.BytesIO(pickled))
+        self.path = path
+        self.storages: dict[str, _StorageRecord] = {}
+        self.tensors: list[_TensorRecord] = []
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+            return self._rebuild_tensor
+        if (module, name) == ("torch._utils", "_rebuild_parameter"):
+            return lambda data, *args: data
+        if (module, name) == ("collections", "OrderedDict"):
+            return collections.OrderedDict
+        if module == "torch" and name in _STORAGE_ITEMSIZE:
+            return _StorageType(name)
+        raise OriginalFileError(
+            f"refusing {self.path}: its pickle needs arbitrary code ({module}.{name}); only plain tensors "
+            "in a dict are accepted (checked before torch's weights-only loader reads it)"
+        )
+
+    def persistent_load(self, pid: Any) -> _StorageRecord:
+        if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] in ("storage", b"storage")):
+            raise OriginalFileError(f"refusing {self.path}: its pickle references {pid!r:.80}, not a storage")
+        _, kind, key, _location, numel = pid
+        if not isinstance(kind, _StorageType) or not isinstance(key, str) or not _is_index(numel):
+            raise OriginalFileError(
+                f"refusing {self.path}: its pickle references a malformed storage {pid!r:.120}"
+            )
+        if key not in self.storages:
+            self.storages[key] = _StorageRecord(key, kind.itemsize, numel)
+        return self.storages[key]
+
+    def _rebuild_tensor(self, storage: Any, offset: Any, size: Any, stride: Any, *args: Any) -> _TensorRecord:
+        if not isinstance(storage, _StorageRecord) or not (
+            _is_index(offset)
+            and _is_index_tuple(size)
+            and _is_index_tuple(stride)
+            and len(size) == len(stride)
+        ):
+            raise OriginalFileError(
+                f"refusing {self.path}: a tensor's rebuild record is malformed (storage offset "
+                f"{offset!r:.40}, size {size!r:.60}, stride {stride!r:.60}): expected non-negative integers"
+            )
+        tensor = _TensorRecord(storage, offset, tuple(size), tuple(stride))
+        self.tensors.append(tensor)
+        return tensor
+
+
+def _is_index(value: Any) -> bool:
+    return type(value) is int and value >= 0
+
+
+def _is_index_tuple(value: Any) -> bool:
+    return isinstance(value, tuple) and all(_is_index(v) for v in value)
+
+
+def _check_tensor_record(path: Path, tensor: _TensorRecord) -> None:
+    """A tensor lies inside its storage: every element it addresses, `offset + sum((size - 1)
+    * stride)` at most, is one the storage holds, and it has no more elements than the storage
+    (which bounds expanded, zero-stride, and overlapping views)."""
+    storage, numel = tensor.storage, math.prod(tensor.size)
+    where = (
+        f"a tensor of size {tensor.size} and stride {tensor.stride} at offset {tensor.offset} of storage "
+        f"{storage.key!r} ({storage.numel} elements)"
+    )
+    if numel == 0:
+        if tensor.offset > storage.numel:
+            raise OriginalFileError(f"refusing {path}: {where} starts past the storage's end")
+        return
+    last = tensor.offset + sum((n - 1) * s for n, s in zip(tensor.size, tensor.stride, strict=True))
+    if last >= storage.numel:
+        raise OriginalFileError(f"refusing {path}: {where} reaches element {last}, past the storage's end")
+    if numel > storage.numel:
+        raise OriginalFileError(
+            f"refusing {path}: {where} has {numel} elements, more than its storage holds (an expanded or "
+            "overlapping view)"
         )
 
 
@@ -146,6 +332,9 @@ def _tensor(path: Path, data: dict, key: str, ndim: int) -> torch.Tensor:
     value = data[key]
     if not isinstance(value, torch.Tensor):
         raise OriginalFileError(f"{path}: {key!r} is a {type(value).__name__}, expected a tensor")
+    value = value.detach()  # a saved requires_grad flag means nothing here
+    if value.ndim == 0:
+        raise OriginalFileError(f"{path}: {key!r} is a scalar, expected {ndim} dimension(s)")
     if ndim == 1 and value.ndim == 2 and value.shape[1] == 1:
         value = value[:, 0]
     elif ndim == 2 and value.ndim == 1:  # [N] for a one-dimensional quantity (e.g. Sine)
@@ -200,7 +389,9 @@ def read_original(path: str | Path, task: TaskSpec) -> OriginalDemonstrations:
     if n == 0:
         raise OriginalFileError(f"{path} holds no transitions (obs has 0 rows)")
     optional = [k for k in (SUCCESS_KEY, REWARD_KEY) if k in data]
-    lengths = {k: len(data[k]) for k in (*REQUIRED_KEYS, *optional)}
+    shaped = {"obs": obs, "next_obs": next_obs, "actions": actions}
+    shaped |= {k: _tensor(path, data, k, ndim=1) for k in ("done", *optional)}
+    lengths = {k: len(shaped[k]) for k in (*REQUIRED_KEYS, *optional)}
     if len(set(lengths.values())) != 1:
         raise OriginalFileError(
             f"{path}: length mismatch between keys ({', '.join(f'{k} {v}' for k, v in lengths.items())})"

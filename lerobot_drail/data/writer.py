@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from lerobot.utils.constants import ACTION, DONE, OBS_STATE, REWARD, SUCCESS, TASK, TRUNCATED
 
+from lerobot_drail.files import reporting_full_disk
+
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec
 
@@ -102,14 +104,21 @@ def write_episodes_dataset(
 
 
 def write_atomically(root: Path, write: Callable[[Path], None]) -> None:
-    """Runs `write(tmp)` on a temporary sibling of `root`, then renames it onto `root`; on any
-    failure neither the temporary folder nor parents created for it are left behind."""
+    """Runs `write(tmp)` on a temporary sibling of `root`, checks what it wrote as the loaders
+    will (`lerobot_drail.data.load.check_dataset`), then renames it onto `root`; on any
+    failure neither the temporary folder nor parents created for it are left behind, and a
+    write that runs out of space is one `NoSpaceError` naming `root`."""
+    from lerobot_drail.data.load import check_dataset
+
     created_parents = [p for p in reversed(root.parents) if not p.exists()]
+    kept = f"the dataset at {root} is unchanged" if root.exists() else f"nothing was written to {root}"
     root.parent.mkdir(parents=True, exist_ok=True)
     tmp = root.parent / f".{root.name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     try:
-        write(tmp)
+        with reporting_full_disk(f"dataset {root}", kept):
+            write(tmp)
+        check_dataset(tmp)  # what the loaders will accept, before it replaces anything
         _replace(tmp, root)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -3,8 +3,9 @@
 `cli_entry` turns a `@parser.wrap()`-decorated function into a console-script `main` that
 prints expected failures as one `error: ...` line on stderr (no traceback) and exits non-zero:
 2 for bad input (config values, paths, parse errors, corrupt files, an output another process is
-writing), 1 for a `CommandError`. An interrupt (Ctrl-C) prints one `interrupted: ...` line (what
-the command says about continuing) and exits 130, as shells do for SIGINT.
+writing) and for a write that ran out of space, 1 for a `CommandError`. An interrupt (Ctrl-C)
+prints one `interrupted: ...` line (what the command says about continuing) and exits 130, as
+shells do for SIGINT.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Any
 
 from draccus.utils import DecodingError, DraccusException, ParsingError
 
+from lerobot_drail.files import NoSpaceError
 from lerobot_drail.locks import BusyError
 
 USAGE_EXIT_CODE = 2
@@ -37,6 +39,7 @@ INPUT_ERRORS: tuple[type[BaseException], ...] = (
     BusyError,
     FileNotFoundError,
     NotADirectoryError,
+    NoSpaceError,  # a full disk, a quota or a file-size limit while writing
     KeyError,  # e.g. draccus' unknown `--x.type=` choice
     DraccusException,  # config-file and value parse errors
 )

@@ -146,16 +146,19 @@ def load_reward_model(reward_dir: Path, device: str) -> Any:
 
 
 def load_source(cfg: DatasetRef) -> Any:
-    """The source LeRobotDataset (local folder, or downloaded into $HF_LEROBOT_HOME)."""
+    """The source LeRobotDataset (local folder, or downloaded into $HF_LEROBOT_HOME), checked
+    by `lerobot_drail.data.load.check_dataset` before LeRobot reads it."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from lerobot_drail.configs import default_dataset_root
-    from lerobot_drail.data.load import default_repo_id
+    from lerobot_drail.data.load import check_dataset, default_repo_id
 
     root = Path(cfg.root).expanduser() if cfg.root else default_dataset_root(str(cfg.repo_id))
     repo_id = cfg.repo_id or default_repo_id(root)
     if cfg.root and not (root / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"{root} is not a LeRobot dataset (no meta/info.json)")
+    if (root / "meta" / "info.json").is_file():
+        check_dataset(root)
     try:
         return LeRobotDataset(repo_id, root=root)
     except Exception as e:  # a missing, partial or unreachable dataset

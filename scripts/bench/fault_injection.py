@@ -1,13 +1,16 @@
-"""Kill -9 a small training run at random moments, resume it each time, and compare the result
-with an uninterrupted run of the same config: every metric of `metrics.jsonl` but the
+"""Kill -9 a small training run at random moments, fill its disk, resume it each time, and compare
+the result with an uninterrupted run of the same config: every metric of `metrics.jsonl` but the
 wall-clock ones, and every tensor of every checkpoint both runs have (policy, reward model,
 optimizer, RNG and loop state). Exits 1 on any difference and writes a markdown report.
 
-    python scripts/bench/fault_injection.py --kills 4 --seed 0 --out results/fault_injection.md
+    python scripts/bench/fault_injection.py --kills 4 --disk-full 3 --seed 0 --out results/fault_injection.md
 
 Kills land anywhere: before the first checkpoint, inside a checkpoint write, in the final
-evaluation. Each kill is followed by `lerobot-drail-train ... --resume=true` (a folder killed
-before its first checkpoint restarts from scratch).
+evaluation. A full disk is a resumed run whose files may not grow past a random size
+(RLIMIT_FSIZE, SIGXFSZ ignored, so the write that crosses it fails with EFBIG as on a full
+disk): it must stop with one `error: cannot write ...: file too large` line and exit 2 (or
+finish, where the limit was never reached). Each fault is followed by `lerobot-drail-train ...
+--resume=true` (a folder killed before its first checkpoint restarts from scratch).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import resource
 import shlex
 import shutil
 import signal
@@ -72,14 +76,45 @@ def metrics_lines(path: Path) -> tuple[int | None, int]:
         return None, 0
 
 
-def train_once(args: list[str], run: Path, log: Path, kill_at: tuple[int, float] | None) -> tuple[str, float]:
+def train_once(
+    args: list[str],
+    run: Path,
+    log: Path,
+    kill_at: tuple[int, float] | None,
+    file_size_limit: int | None = None,
+) -> tuple[str, float]:
     """Run one training process. With `kill_at = (k, delay)` it is killed with SIGKILL `delay`
     seconds after its `metrics.jsonl` (as this process writes it: a resume rewrites the file
-    first) reaches `k` lines, unless it ends first. Returns "killed" or "exit <rc>" and the
-    seconds it ran."""
+    first) reaches `k` lines, unless it ends first. With `file_size_limit`, its files may not
+    grow past that many bytes (its output goes through a pipe, to which the limit does not
+    apply). Returns "killed", "exit <rc>" or, for an exit with an error line, "exit <rc>:
+    <line>", and the seconds it ran."""
     metrics = run / "metrics.jsonl"
     stale_inode, _ = metrics_lines(metrics)
     start = time.monotonic()
+    if file_size_limit is not None:
+
+        def limit_file_size() -> None:
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+            resource.setrlimit(resource.RLIMIT_FSIZE, (file_size_limit, file_size_limit))
+
+        proc = subprocess.run(
+            command("train", args),
+            cwd=REPO,
+            env=environment(),
+            capture_output=True,
+            text=True,
+            preexec_fn=limit_file_size,
+        )
+        with open(log, "a") as f:
+            f.write(proc.stdout + proc.stderr)
+        errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+        outcome = f"exit {proc.returncode}"
+        if "Traceback" in proc.stderr or len(errors) > 1:
+            outcome += " with a traceback or several error lines"
+        elif errors:
+            outcome += f": {errors[0]}"
+        return outcome, time.monotonic() - start
     with open(log, "a") as f:
         proc = subprocess.Popen(command("train", args), cwd=REPO, env=environment(), stdout=f, stderr=f)
     if kill_at is not None:
@@ -151,6 +186,9 @@ def main() -> int:
     parser.add_argument("--config", default="configs/maze/drail.yaml")
     parser.add_argument("--iterations", type=int, default=8, help="PPO iterations of 8 envs x 256 steps")
     parser.add_argument("--kills", type=int, default=4, help="kill -9 / resume cycles")
+    parser.add_argument(
+        "--disk-full", type=int, default=0, help="full-disk (file-size limit) / resume cycles"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seeds the kill moments")
     parser.add_argument("--work", default="outputs/fault_injection", help="scratch folder (replaced)")
     parser.add_argument("--out", default=None, help="markdown report (e.g. results/fault_injection.md)")
@@ -180,34 +218,50 @@ def main() -> int:
     rng = random.Random(opts.seed)
     attempts: list[str] = []
     resume = "false"
-    for attempt in range(opts.kills + 1):
+    faults = ["kill"] * opts.kills + ["disk full"] * opts.disk_full + ["none"]
+    for attempt, planned in enumerate(faults):
         # The first kill lands before the first checkpoint (right after metrics.jsonl appears);
         # each later one at a random moment between the last checkpoint and the end: up to
         # 1.5 s after a random metrics line k (inside the checkpoint write that follows a line,
-        # the next iteration, the final evaluation; the final line is iterations + 1).
+        # the next iteration, the final evaluation; the final line is iterations + 1). A full
+        # disk is a file-size limit between 2 KiB and 512 KiB (log-uniform): it stops the run
+        # at a metrics rewrite, a weights file, an optimizer state or a JSON file.
         done = max((int(p.name) for p in checkpoints_in(killed)), default=0) // (N_ENVS * N_STEPS)
         finished = (killed / "checkpoints" / "last" / "eval_info.json").is_file()
-        if attempt == opts.kills or finished:
-            kill_at = None
-        else:
+        kill_at, limit = None, None
+        if planned == "kill" and not finished:
             kill_at = (
                 0 if attempt == 0 else rng.randint(done + 1, opts.iterations + 1),
                 rng.uniform(0.0, 1.5),
             )
+        elif planned == "disk full" and not finished:
+            limit = int(2 ** rng.uniform(11, 19))
         args = [*run_args(opts.config, dataset, killed, opts.iterations), f"--resume={resume}"]
-        outcome, seconds = train_once(args, killed, work / "killed.log", kill_at)
-        fault = "none" if kill_at is None else f"kill -9 {kill_at[1]:.2f} s after metrics line {kill_at[0]}"
+        outcome, seconds = train_once(args, killed, work / "killed.log", kill_at, limit)
+        fault = "none"
+        if kill_at is not None:
+            fault = f"kill -9 {kill_at[1]:.2f} s after metrics line {kill_at[0]}"
+        elif limit is not None:
+            fault = f"files limited to {limit} bytes"
+        shown = outcome.replace(str(work), "<work>").replace("|", "/")
         attempts.append(
-            f"| {attempt + 1} | --resume={resume} | {fault} | {outcome} after {seconds:.1f} s | {state_of(killed)} |"
+            f"| {attempt + 1} | --resume={resume} | {fault} | {shown} after {seconds:.1f} s | {state_of(killed)} |"
         )
-        resume = "true"
+        resume = "true" if killed.exists() else "false"
+        if (
+            limit is not None
+            and outcome.startswith("exit 2: error: cannot write")
+            and "file too large" in outcome
+        ):
+            continue  # the promised way to stop on a full disk
         if outcome.startswith("exit"):
             if outcome != "exit 0":
                 print(f"a resumed run failed ({outcome}); see {work / 'killed.log'}", file=sys.stderr)
                 return 1
-            if kill_at is None:
+            if kill_at is None and limit is None:
                 break
     n_kills = sum("| killed" in a for a in attempts)
+    n_full = sum("file too large" in a for a in attempts)
 
     metric_problems, n_lines = compare_metrics(full, killed)
     tensor_problems = compare_checkpoints(full, killed)
@@ -216,14 +270,14 @@ def main() -> int:
     verdict = "identical" if not problems else f"{len(problems)} difference(s)"
     invocation = "python scripts/bench/fault_injection.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     report = [
-        "# Fault injection: kill -9 and resume",
+        "# Fault injection: kill -9, a full disk, and resume",
         "",
         f"`{invocation}`",
         "",
         f"A DRAIL run on Maze ({opts.config}, {opts.iterations} PPO iterations of 8 envs x 256 steps, a "
         f"checkpoint after each, an evaluation every 3) trained once uninterrupted ({full_s:.1f} s with "
-        f"start-up) and once killed with SIGKILL {n_kills} time(s) at random moments (seed {opts.seed}), "
-        "each kill followed by `--resume=true`.",
+        f"start-up) and once killed with SIGKILL {n_kills} time(s) at random moments and stopped by a "
+        f"full disk {n_full} time(s) (seed {opts.seed}), each fault followed by `--resume=true`.",
         "",
         "| run | flag | fault | outcome | run folder afterwards |",
         "|---|---|---|---|---|",
