@@ -113,6 +113,8 @@ def _load_weights_only(path: Path) -> Any:
     check_archive_bounds(path)
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
+    except MemoryError:  # the checks above make this a bug, not a bad file: never hide it
+        raise
     except Exception as e:
         first = " ".join(str(e).split())
         if "Weights only load failed" in first:

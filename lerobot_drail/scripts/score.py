@@ -161,6 +161,8 @@ def load_source(cfg: DatasetRef) -> Any:
         check_dataset(root)
     try:
         return LeRobotDataset(repo_id, root=root)
+    except MemoryError:
+        raise
     except Exception as e:  # a missing, partial or unreachable dataset
         raise ValueError(
             f"cannot load dataset {repo_id} from {root}: {' '.join(str(e).split())[:300]}"
