@@ -7,14 +7,14 @@ network. The layout read is the one `LeRobotDataset` writes (`meta/info.json`,
 `check_dataset` checks a dataset before anything is computed on it, vectorised over the
 columns it reads (the observation, `action`, `episode_index`, `index` and, when trimming,
 `next.success`): `meta/info.json` must declare features, frame and episode counts that its data
-can hold (frames decoding to at most `DECODED_RATIO` times the data files' bytes); every data
-and episodes file's footer and page headers must stay inside the file's bytes
-(`lerobot_drail.data.parquet_pages`, before arrow decodes anything); every column must have the
-dtype and shape `meta/info.json` declares, no nulls, and finite values; `index` must number the
-frames 0..N-1; and every frame's `episode_index` must be the episode `meta/episodes` places it in.
-Anything else is one `DatasetError` naming the file and the column. `lerobot-drail-train` (through
-`load_expert_transitions`), `lerobot-drail-score` and the converters' verification of what they
-wrote all check through it.
+can hold (frames decoding to at most `DECODED_RATIO` times the data files' bytes); the footer
+and page headers of every parquet file (data, episodes, tasks), for all their columns, must stay
+inside the file's bytes (`lerobot_drail.data.parquet_pages`, before arrow or LeRobot decodes
+anything); every column read must have the dtype and shape `meta/info.json` declares, no nulls,
+and finite values; `index` must number the frames 0..N-1; and every frame's `episode_index` must
+be the episode `meta/episodes` places it in. Anything else is one `DatasetError` naming the file
+and the column. `lerobot-drail-train` (through `load_expert_transitions`), `lerobot-drail-score`
+and the converters' verification of what they wrote all check through it.
 """
 
 from __future__ import annotations
@@ -33,7 +33,12 @@ from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_drail.data.images import IMAGE_KEY, decode_images
-from lerobot_drail.data.parquet_pages import PageBoundsError, check_column_pages
+from lerobot_drail.data.parquet_pages import (
+    DECODED_RATIO,
+    MIN_DECODED_BYTES,
+    PageBoundsError,
+    check_file_pages,
+)
 from lerobot_drail.files import one_line
 
 if TYPE_CHECKING:
@@ -42,10 +47,6 @@ if TYPE_CHECKING:
 
 SUCCESS_KEY = "next.success"
 EPISODE_COLUMNS = ("episode_index", "dataset_from_index", "dataset_to_index")
-# The columns' frames may decode to at most this many times the data files' bytes (or
-# MIN_DECODED_BYTES): real datasets of float vectors or PNG frames decode to a few times theirs.
-DECODED_RATIO = 64
-MIN_DECODED_BYTES = 64 << 20
 _ARROW_TYPES = {"float32": pa.float32(), "float64": pa.float64(), "int64": pa.int64(), "bool": pa.bool_()}
 _ITEM_BYTES = {"float32": 4, "float64": 8, "int64": 8, "bool": 1, "image": 1}
 
@@ -224,6 +225,7 @@ def check_dataset(
         table, file_of_row = table.take(pa.array(order)), file_of_row[order]
     episode = table.column("episode_index").to_numpy()
     _check_episodes(root, info, episode, files, file_of_row)
+    _check_tasks(root)
 
     if is_image:
         try:
@@ -367,10 +369,11 @@ def _open_checked(
         problem = _column_type_problem(arrow_type, features[key]["dtype"], shapes[key])
         if problem:
             raise DatasetError(f"{path}: column {key} {problem}")
-        try:
-            check_column_pages(str(path), parquet, key, shapes[key][0] if _is_list(arrow_type) else 1)
-        except PageBoundsError as e:
-            raise DatasetError(f"refusing {path}: {e}") from None
+    per_row = {key: shapes[key][0] for key in columns if _is_list(schema.field(key).type)}
+    try:
+        check_file_pages(str(path), parquet, per_row)
+    except PageBoundsError as e:
+        raise DatasetError(f"refusing {path}: {e}") from None
     return parquet
 
 
@@ -438,7 +441,7 @@ def _check_episodes(
                 if field is None or field.type != pa.int64():
                     what = "lacks the column" if field is None else f"has {field.type} in the column"
                     raise DatasetError(f"{path} {what} {key} (expected int64)")
-                check_column_pages(str(path), parquet, key, 1)
+            check_file_pages(str(path), parquet)
             tables.append(parquet.read(columns=list(EPISODE_COLUMNS)))
         except PageBoundsError as e:
             raise DatasetError(f"refusing {path}: {e}") from None
@@ -477,6 +480,21 @@ def _check_episodes(
             f"{files[file_of_row[frame]]}: column episode_index is {int(episode[frame])} at frame {frame}, "
             f"but {where} places that frame in episode {int(expected[frame])}"
         )
+
+
+def _check_tasks(root: Path) -> None:
+    """`meta/tasks.parquet`, which LeRobot reads, declares no more than it holds."""
+    path = root / "meta" / "tasks.parquet"
+    if not path.is_file():
+        return
+    try:
+        check_file_pages(str(path), pq.ParquetFile(path))
+    except PageBoundsError as e:
+        raise DatasetError(f"refusing {path}: {e}") from None
+    except (pa.ArrowMemoryError, MemoryError):
+        raise
+    except (pa.ArrowException, OSError, ValueError) as e:
+        raise DatasetError(f"{path} is not a readable parquet file: {one_line(e)[:200]}") from None
 
 
 def _matrix(table: pa.Table, key: str, dim: int) -> np.ndarray:

@@ -1,12 +1,14 @@
-"""Bounding what reading columns of a parquet file may allocate, before arrow decodes any of it.
+"""Bounding what reading a parquet file may allocate, before arrow decodes any of it.
 
 Arrow trusts a file's own declarations when it reads: the footer says where each column chunk
 lies and how many values it holds, and each page header says how many bytes its page
 decompresses to and how many values it encodes. A few hostile bytes there make a small file
-allocate gigabytes. `check_column_pages` reads those declarations itself (the footer through
-pyarrow's metadata, the page headers with the small Thrift compact-protocol reader below) and
-refuses a column whose chunks lie outside the file, whose pages overrun their chunk, declare
-other value counts than the footer, or decompress to more than their values can take.
+allocate gigabytes. `check_file_pages` reads those declarations itself (the footer through
+pyarrow's metadata, the page headers with the small Thrift compact-protocol reader below), for
+every column of the file, whether this package reads it or LeRobot does, and refuses a file
+whose chunks lie outside it, whose pages overrun their chunk, declare other value counts than
+the footer or decompress to more than their values can take, or whose values would decode to
+more than `DECODED_RATIO` times its bytes.
 """
 
 from __future__ import annotations
@@ -33,6 +35,10 @@ VALUE_BYTES = {"BOOLEAN": 1, "INT32": 4, "INT64": 8, "INT96": 12, "FLOAT": 4, "D
 # plain data: generous for every codec on real data, far below a decompression bomb.
 COMPRESSION_RATIO = 64
 SLACK_BYTES = 64 << 10
+# A file's values may decode to at most this many times its bytes (or MIN_DECODED_BYTES): real
+# datasets of float vectors or PNG frames decode to a few times theirs.
+DECODED_RATIO = 64
+MIN_DECODED_BYTES = 64 << 20
 
 
 class PageBoundsError(ValueError):
@@ -190,41 +196,69 @@ def leaf_count(arrow_type: pa.DataType) -> int:
     return 1
 
 
-def column_leaves(parquet: pq.ParquetFile, name: str) -> range:
-    """The parquet leaf columns of the top-level arrow column `name`."""
-    start = 0
+def column_leaves(parquet: pq.ParquetFile) -> dict[str, range]:
+    """The parquet leaf columns of each top-level arrow column."""
+    leaves, start = {}, 0
     for field in parquet.schema_arrow:
         count = leaf_count(field.type)
-        if field.name == name:
-            return range(start, start + count)
+        leaves[field.name] = range(start, start + count)
         start += count
-    raise PageBoundsError(f"has no column {name}")
+    if start != parquet.metadata.num_columns:
+        raise PageBoundsError(
+            f"its schema has {start} leaf columns but its footer {parquet.metadata.num_columns}"
+        )
+    return leaves
 
 
-def check_column_pages(path: str, parquet: pq.ParquetFile, name: str, values_per_row: int | None) -> None:
-    """Refuse (`PageBoundsError`, naming the column) a column of `parquet` (the file `path`)
-    whose chunks or pages declare more than the file holds: every chunk must lie inside the
-    file; hold `values_per_row` values per row where that is known (a scalar 1, a fixed-size
-    list its size); and its pages, walked header by header as arrow reads them, must stay
-    inside the chunk, declare the chunk's value count in all, and decompress to no more than
-    `COMPRESSION_RATIO` times their bytes plus twice their values' plain size."""
-    metadata = parquet.metadata
+def values_per_row(arrow_type: pa.DataType) -> int | None:
+    """How many values each leaf of a column of `arrow_type` holds per row, where the type says
+    (a scalar or a struct of scalars 1, a fixed-size list of them its size); None for
+    variable-size lists."""
+    if pa.types.is_struct(arrow_type):
+        counts = {values_per_row(arrow_type.field(i).type) for i in range(arrow_type.num_fields)}
+        return counts.pop() if len(counts) == 1 else None
+    if pa.types.is_fixed_size_list(arrow_type):
+        inner = values_per_row(arrow_type.value_type)
+        return None if inner is None else arrow_type.list_size * inner
+    if pa.types.is_list(arrow_type) or pa.types.is_large_list(arrow_type) or pa.types.is_map(arrow_type):
+        return None
+    return 1
+
+
+def check_file_pages(path: str, parquet: pq.ParquetFile, per_row: dict[str, int] | None = None) -> None:
+    """Refuse (`PageBoundsError`, naming the column) the parquet file `path` (opened as
+    `parquet`) if any of its columns' chunks or pages declare more than the file holds: every
+    chunk must lie inside the file and hold as many values per row as its type says (or as
+    `per_row` says for a column: a list of the declared size); its pages, walked header by
+    header as arrow reads them, must stay inside the chunk, declare the chunk's value count in
+    all, and decompress to no more than `COMPRESSION_RATIO` times their bytes plus twice their
+    values' plain size; and all the file's values must decode to at most `DECODED_RATIO` times
+    its bytes (or `MIN_DECODED_BYTES`)."""
+    metadata, per_row = parquet.metadata, per_row or {}
     with open(path, "rb") as f:
         size = f.seek(0, 2)
         f.seek(max(size - 8, 0))
         tail = f.read(8)
         # The footer, its length and the magic end the file; the chunks lie before them.
         footer_start = size - 8 - int.from_bytes(tail[:4], "little") if len(tail) == 8 else 0
-        for leaf in column_leaves(parquet, name):
-            for group in range(metadata.num_row_groups):
-                chunk = metadata.row_group(group).column(leaf)
-                rows = metadata.row_group(group).num_rows
-                where = f"column {name} (row group {group})"
-                if values_per_row is not None and chunk.num_values != rows * values_per_row:
-                    raise PageBoundsError(
-                        f"{where} holds {chunk.num_values} values for its {rows} rows, not {values_per_row} per row"
-                    )
-                _check_chunk_pages(f, footer_start, chunk, where)
+        decoded = 0
+        for name, leaves in column_leaves(parquet).items():
+            expected = per_row.get(name, values_per_row(parquet.schema_arrow.field(name).type))
+            for leaf in leaves:
+                for group in range(metadata.num_row_groups):
+                    chunk = metadata.row_group(group).column(leaf)
+                    rows = metadata.row_group(group).num_rows
+                    where = f"column {name} (row group {group})"
+                    if expected is not None and chunk.num_values != rows * expected:
+                        raise PageBoundsError(
+                            f"{where} holds {chunk.num_values} values for its {rows} rows, not {expected} per row"
+                        )
+                    _check_chunk_pages(f, footer_start, chunk, where)
+                    decoded += max(chunk.num_values, 0) * max(VALUE_BYTES.get(chunk.physical_type, 4), 4)
+        if decoded > max(MIN_DECODED_BYTES, DECODED_RATIO * size):
+            raise PageBoundsError(
+                f"its values would decode to {decoded} bytes, more than its {size} bytes can hold"
+            )
 
 
 def _check_chunk_pages(f: Any, footer_start: int, chunk: Any, where: str) -> None:
