@@ -366,3 +366,28 @@ def test_views_claiming_more_than_their_storage_are_refused_before_loading(tmp_p
         assert code == 2 and phrase in err and str(path) in err, (name, err)
     assert loads == []  # every one refused from its pickle's records, before torch read anything
     assert not (tmp_path / "o").exists()
+
+
+def test_multi_disk_zips_and_pickle_buffers_are_one_error_line(tmp_path, capsys):
+    import struct
+
+    fuzz = _fuzz_inputs()
+    # A zip64 locator naming a second disk, then an empty end record: zipfile.is_zipfile raises
+    # BadZipFile ("span multiple disks") on it instead of answering False.
+    locator = struct.pack("<4sLQL", b"PK\x06\x07", 1, 0, 2)
+    end = struct.pack("<4s4H2LH", b"PK\x05\x06", 0, 0, 0, 0, 0, 0, 0)
+    multi_disk = tmp_path / "multi_disk.pt"
+    multi_disk.write_bytes(locator + end)
+    # BYTEARRAY8 allocates the 2^40 bytes it declares before reading them.
+    buffers = fuzz.write_archive(
+        tmp_path / "bytearray8.pt",
+        fuzz.archive_of(fuzz.original_arrays(0)),
+        pickled=b"\x80\x05\x96" + (1 << 40).to_bytes(8, "little") + b"." * 16,
+    )
+    for path, phrase in (
+        (multi_disk, "is not a torch archive"),
+        (buffers, "its pickle uses protocol-5 buffers"),
+    ):
+        code, _, err = run_cli(["--task=maze", f"--source={path}", f"--root={tmp_path / 'o'}"], capsys)
+        assert code == 2 and err.count("\n") == 1 and phrase in err and str(path) in err, err
+    assert not (tmp_path / "o").exists()

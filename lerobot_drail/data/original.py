@@ -108,7 +108,11 @@ def _load_weights_only(path: Path) -> Any:
     if path.stat().st_size == 0:
         raise OriginalFileError(f"demonstration file {path} is empty")
     # torch.save has written zip archives since torch 1.6; anything else is not such a file.
-    if not zipfile.is_zipfile(path):
+    try:
+        is_zip = zipfile.is_zipfile(path)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError):  # e.g. a "multi-disk" end record
+        is_zip = False
+    if not is_zip:
         raise OriginalFileError(f"{path} is not a torch archive (torch.save's zip format)")
     check_archive_bounds(path)
     try:
@@ -256,6 +260,21 @@ class _TensorRecords(pickle._Unpickler):
         self.path = path
         self.storages: dict[str, _StorageRecord] = {}
         self.tensors: list[_TensorRecord] = []
+
+    def _refuse_opcode(self) -> None:
+        raise OriginalFileError(
+            f"refusing {self.path}: its pickle uses protocol-5 buffers (BYTEARRAY8, NEXT_BUFFER or "
+            "READONLY_BUFFER), which torch.save never writes"
+        )
+
+    # BYTEARRAY8 allocates the length it declares before reading it; the out-of-band buffers
+    # need buffers this reader does not have. A dict of tensors uses none of them.
+    dispatch = {
+        **pickle._Unpickler.dispatch,
+        pickle.BYTEARRAY8[0]: _refuse_opcode,
+        pickle.NEXT_BUFFER[0]: _refuse_opcode,
+        pickle.READONLY_BUFFER[0]: _refuse_opcode,
+    }
 
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
