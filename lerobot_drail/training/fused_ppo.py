@@ -17,7 +17,7 @@ included:
 The numbers are those of the autograd step up to float rounding (the tests bound the
 difference); the optimizer's `state_dict` holds the same entries as after `optimizer.step()`.
 `FusedPPOStep.compiled_step` is the same step as one torch.compile'd function
-(`TrainConfig.compile`). Speeds: `results/ppo_update_speed.md`.
+(`TrainConfig.compile`).
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from typing import NamedTuple
 
 import torch
 
-from lerobot_drail.configs import PPOHyperparameters
 from lerobot_drail.policies.ppo.modeling_ppo import LOG_SQRT_2PI, PPOPolicy
+from lerobot_drail.training.config import PPOHyperparameters
 
 _ACTIVATIONS = ("tanh", "relu")
 _ADAM_STATE = ("step", "exp_avg", "exp_avg_sq")

@@ -13,7 +13,7 @@ show that the versions compute the same training, to float rounding. (This scrip
 `car_racing_iteration.py` before it took other tasks; `--task` defaults to car_racing.)
 
     python scripts/bench/iteration_versions.py --baseline /work/wt/old5ba1 \\
-        --data /work/bench_data/car_racing_expert --rounds 3 --out results/car_racing_iteration \\
+        --data /work/bench_data/car_racing_expert --rounds 3 --out results/iteration_versions/car_racing_<change> \\
         -- --ppo.n_envs=8 --ppo.n_steps=32 --ppo.n_minibatches=2
     python scripts/bench/iteration_versions.py --task walker --config configs/walker/expert_ppo.yaml \\
         --baseline <worktree> --data <walker_expert> -- --torch_threads=2 --env_threads=2
@@ -46,9 +46,13 @@ def worker(args: argparse.Namespace) -> None:
     import torch
 
     import lerobot_drail  # noqa: F401
-    from lerobot_drail.configs import TrainConfig
     from lerobot_drail.tasks import get_task
     from lerobot_drail.training.online import OnlineLoop
+
+    try:
+        from lerobot_drail.training.config import TrainConfig
+    except ImportError:  # a baseline from before the modules moved into their layers
+        from lerobot_drail.configs import TrainConfig  # old-layout
 
     logging.getLogger("lerobot_drail.training.online").setLevel(logging.ERROR)
     overrides = [f"--task={args.task}"]

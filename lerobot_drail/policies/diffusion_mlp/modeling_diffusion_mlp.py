@@ -1,11 +1,8 @@
 """The paper's MLP diffusion policy as a LeRobot policy.
 
-Eval-time cost of one `select_action` call on Maze (3x256 denoiser, a batch of 10 states,
-1 torch thread, idle 2-core machine; `results/diffusion_sampler_cost.md`, measured by
-`scripts/bench_diffusion_sampler.py` with BC in the same run at 0.17 ms): the full T = 1000
-ancestral chain takes about 496 ms; DDPM-respaced `sampling_steps=100` about 50 ms, `50` about
-25 ms, `10` about 5 ms. A 100-episode Maze evaluation with 10 envs makes at most 4000 such
-calls: up to about 33 min with the full chain, about 1.7 min with 50 steps.
+One `select_action` call runs the whole reverse chain: `num_diffusion_steps` denoiser passes
+(the full ancestral chain, T = 1000 on Maze) or `sampling_steps` (the DDPM-respaced sub-chain).
+A 100-episode Maze evaluation with 10 envs makes at most 4000 such calls.
 """
 
 from __future__ import annotations
@@ -15,9 +12,9 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
-from lerobot_drail.diffusion import DiffusionSchedule, TimeEmbeddedMLP, ddpm_sample, denoising_loss
+from lerobot_drail.blocks.diffusion import DiffusionSchedule, TimeEmbeddedMLP, ddpm_sample, denoising_loss
+from lerobot_drail.blocks.vision import UNetEncoder
 from lerobot_drail.policies.diffusion_mlp.configuration_diffusion_mlp import DiffusionMLPConfig
-from lerobot_drail.vision import UNetEncoder
 
 
 class DiffusionMLPPolicy(PreTrainedPolicy):
