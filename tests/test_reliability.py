@@ -566,7 +566,7 @@ def test_a_full_disk_during_a_conversion_keeps_the_previous_dataset(tmp_path):
 
 
 def test_a_full_disk_during_a_publication_keeps_the_previous_repo(tmp_path):
-    from lerobot_drail.checkpoint import resolve_checkpoint
+    from lerobot_drail.runs.checkpoint import resolve_checkpoint
 
     checkpoint, hub_dir = published_checkpoint(tmp_path), tmp_path / "hub"
     repo = hub_dir / "me" / "maze_drail"
@@ -581,7 +581,7 @@ def test_a_full_disk_during_a_publication_keeps_the_previous_repo(tmp_path):
 
 
 def test_no_space_is_recognised_from_a_real_full_device(tmp_path):
-    from lerobot_drail.files import NoSpaceError, no_space_reason, reporting_full_disk
+    from lerobot_drail.io.files import NoSpaceError, no_space_reason, reporting_full_disk
 
     with (
         pytest.raises(

@@ -39,7 +39,7 @@ from lerobot_drail.data.parquet_pages import (
     PageBoundsError,
     check_file_pages,
 )
-from lerobot_drail.files import one_line
+from lerobot_drail.io.files import one_line
 
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec

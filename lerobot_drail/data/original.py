@@ -40,7 +40,7 @@ from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 from lerobot_drail.data.cards import cards_dir, fill_card, task_card_values
 from lerobot_drail.data.writer import Episode, write_episodes_dataset
-from lerobot_drail.files import one_line
+from lerobot_drail.io.files import one_line
 
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from lerobot.utils.constants import ACTION, DONE, OBS_STATE, REWARD, SUCCESS, TASK, TRUNCATED
 
-from lerobot_drail.files import reporting_full_disk
+from lerobot_drail.io.files import reporting_full_disk
 
 if TYPE_CHECKING:
     from lerobot_drail.tasks.registry import TaskSpec

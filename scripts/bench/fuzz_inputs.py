@@ -109,7 +109,7 @@ def _preload() -> None:
     import pyarrow.parquet  # noqa: F401
 
     import lerobot_drail.data.original  # noqa: F401
-    import lerobot_drail.evaluation  # noqa: F401
+    import lerobot_drail.runs.evaluation  # noqa: F401
     import lerobot_drail.scripts.convert  # noqa: F401
     import lerobot_drail.scripts.train  # noqa: F401
     import lerobot_drail.training.offline  # noqa: F401
@@ -127,7 +127,7 @@ def _train_config(argv: list[str]) -> Any:
     """`lerobot-drail-train`'s config for `argv`, parsed as the command parses it."""
     import draccus
 
-    from lerobot_drail.configs import TrainConfig
+    from lerobot_drail.training.config import TrainConfig
 
     config_path = next(a.split("=", 1)[1] for a in argv if a.startswith("--config_path="))
     args = [a for a in argv if not a.startswith("--config_path=")]
@@ -1198,7 +1198,7 @@ def verify_training(run: Path, root: Path, full: bool) -> str | None:
     """Why the output of a successful training (`full`) or pre-flight is wrong (None when it is
     right): a full run's final checkpoint must be complete; both must have loaded every frame
     and episode the dataset declares."""
-    from lerobot_drail.files import check_folder
+    from lerobot_drail.io.files import check_folder
 
     last = run / "checkpoints" / "last"
     try:
