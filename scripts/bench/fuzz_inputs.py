@@ -7,7 +7,8 @@ the whole command (one epoch), the others its pre-flight, everything the command
 first epoch (`train_preflight`: the dataset is loaded and checked, its statistics computed, the
 policy built), with the command's error handling. Each case runs in its own child process with
 an address-space limit (RLIMIT_AS) of the child's size when it starts plus `--limit-mib` (1 GiB)
-and a per-case timeout. The children are forked from server processes that imported the
+and a per-case timeout; the whole campaign is bounded by `--budget-s` (no case starts after it,
+and the report says how many ran). The children are forked from server processes that imported the
 commands once (a fresh interpreter per case spends seconds importing torch and LeRobot, and
 parsing the training config seconds more); each child runs the command's `main`, exactly what
 its console script runs. A case passes when the command
@@ -23,8 +24,8 @@ Anything else is a violation: a traceback or another exit status, several error 
 output, or code run from a pickle. The script then exits 1, lists each, and keeps its input
 under `<work>/violations/`.
 
-    python scripts/bench/fuzz_inputs.py --cases 1000 --seed 0 --timeout-s 180 --workers 2 \\
-        --out results/fuzz_inputs/README.md
+    python scripts/bench/fuzz_inputs.py --cases 1000 --seed 0 --timeout-s 180 --budget-s 3600 \\
+        --workers 2 --out results/fuzz_inputs/README.md
 
 `--only pt:17` reruns one case (its mutation is drawn from the seed, the kind and the index).
 """
@@ -1332,7 +1333,7 @@ def commit() -> str:
     return (git("rev-parse", "HEAD") or "unknown") + dirty
 
 
-def report(results: list[Outcome], opts: Any, wall_s: float) -> str:
+def report(results: list[Outcome], opts: Any, wall_s: float, planned: int) -> str:
     import numpy as np
     import pyarrow
     import torch
@@ -1349,7 +1350,12 @@ def report(results: list[Outcome], opts: Any, wall_s: float) -> str:
         f"- date: {datetime.now(UTC).date().isoformat()}; Python {platform.python_version()}, torch "
         f"{torch.__version__}, pyarrow {pyarrow.__version__}, numpy {np.__version__}",
         f"- limits per case: {opts.limit_mib} MiB of address space beyond the child's size when it starts "
-        f"(RLIMIT_AS), {opts.timeout_s} s; {wall_s / 60:.1f} min in all",
+        f"(RLIMIT_AS), {opts.timeout_s} s; {wall_s / 60:.1f} min in all (budget {opts.budget_s / 60:.0f} min: "
+        + (
+            f"all {planned} cases ran)"
+            if len(results) == planned
+            else f"{len(results)} of {planned} cases ran)"
+        ),
         "",
         "Each case mutates a valid input once (seed "
         f"{opts.seed}): a `.pt` original file given to `lerobot-drail-convert --task=maze --source=...`, "
@@ -1414,6 +1420,7 @@ def main() -> int:
     parser.add_argument("--cases", type=int, default=1000, help="cases of each kind")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout-s", type=float, default=180.0, help="per case")
+    parser.add_argument("--budget-s", type=float, default=3600.0, help="for all cases: none starts after it")
     parser.add_argument("--limit-mib", type=int, default=1024, help="address space a case may add")
     parser.add_argument("--kinds", default=",".join(KINDS), help="pt, dataset or both")
     parser.add_argument("--only", default=None, help="one case, KIND:INDEX (kept in the work folder)")
@@ -1442,7 +1449,8 @@ def main() -> int:
         kind, index = opts.only.split(":")
         plan = [(kind, int(index))]
     else:
-        plan = [(kind, i) for kind in opts.kinds.split(",") for i in range(opts.cases)]
+        # The kinds alternate, so that a campaign cut short by the budget has as many of each.
+        plan = [(kind, i) for i in range(opts.cases) for kind in opts.kinds.split(",")]
     pending = collections.deque(plan)
     results: list[Outcome] = []
     lock = threading.Lock()
@@ -1451,7 +1459,7 @@ def main() -> int:
     def work_through(server: Server) -> None:
         while True:
             with lock:
-                if not pending:
+                if not pending or time.monotonic() - start > opts.budget_s:
                     return
                 kind, index = pending.popleft()
             folder = work / kind / f"{index:05d}"
@@ -1481,12 +1489,17 @@ def main() -> int:
         for server in servers:
             server.close()
     results.sort(key=lambda r: (KINDS.index(r.kind), r.index))
-    text = report(results, opts, time.monotonic() - start)
+    text = report(results, opts, time.monotonic() - start, len(plan))
     print(text)
     if opts.out:
         Path(opts.out).parent.mkdir(parents=True, exist_ok=True)
         Path(opts.out).write_text(text)
-    return 1 if any(r.outcome not in PASSED for r in results) else 0
+    if len(results) < len(plan):
+        print(
+            f"the {opts.budget_s:.0f} s budget ran out after {len(results)} of {len(plan)} cases",
+            file=sys.stderr,
+        )
+    return 1 if any(r.outcome not in PASSED for r in results) or len(results) < len(plan) else 0
 
 
 if __name__ == "__main__":
