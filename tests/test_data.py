@@ -11,6 +11,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
 import torch
 
@@ -559,25 +560,35 @@ def _with_value(values: np.ndarray, row: int, col: int, value: float) -> np.ndar
 
 
 TAMPERED = {
-    # name: (file edited, its edit, phrases of the error, which must also name the file)
+    # name: (file edited, its edit, file the error names, phrases of the error)
     "NaN action": (
         "data",
         _set_column("action", lambda v, t: _vectors(_with_value(v, 4, 1, np.nan))),
+        "data",
         ["NaN/Inf values in action", "first at index 4"],
     ),
     "Inf state": (
         "data",
         _set_column("observation.state", lambda v, t: _vectors(_with_value(v, 7, 0, -np.inf))),
+        "data",
         ["NaN/Inf values in observation.state", "first at index 7"],
     ),
     "float64 action": (
         "data",
         _set_column("action", lambda v, t: _vectors(v, np.float64)),
+        "data",
         ["column action holds double values, but meta/info.json declares float32"],
+    ),
+    "int64 action": (
+        "data",
+        _set_column("action", lambda v, t: _vectors(v, np.int64)),
+        "data",
+        ["column action holds int64 values, but meta/info.json declares float32"],
     ),
     "action of 3 values": (
         "data",
         _set_column("action", lambda v, t: _vectors(np.pad(v, ((0, 0), (0, 1))))),
+        "data",
         ["column action holds lists of 3 values, but meta/info.json declares shape (2,)"],
     ),
     "a state row of 4 values": (
@@ -585,61 +596,97 @@ TAMPERED = {
         _set_column(
             "observation.state", lambda v, t: _float_lists([r if i != 2 else r[:4] for i, r in enumerate(v)])
         ),
+        "data",
         ["column observation.state (row group 0) holds 70 values for its 12 rows, not 6 per row"],
     ),
     "a missing action": (
         "data",
         _set_column("action", lambda v, t: _float_lists([None if i == 3 else r for i, r in enumerate(v)])),
+        "data",
         ["column action (row group 0) holds 23 values for its 12 rows, not 2 per row"],
+    ),
+    "no action column": (
+        "data",
+        lambda t: t.remove_column(t.schema.get_field_index("action")),
+        "data",
+        ["lacks the column action that meta/info.json declares"],
+    ),
+    "no observation.state column": (
+        "data",
+        lambda t: t.remove_column(t.schema.get_field_index("observation.state")),
+        "data",
+        ["lacks the column observation.state that meta/info.json declares"],
     ),
     "no episode_index column": (
         "data",
         lambda t: t.remove_column(t.schema.get_field_index("episode_index")),
+        "data",
         ["lacks the column episode_index that meta/info.json declares"],
+    ),
+    "an undeclared column": (
+        "data",
+        lambda t: t.append_column("observation.extra", pa.array(np.zeros(t.num_rows, dtype=np.float32))),
+        "data",
+        ["has the column observation.extra, which meta/info.json does not declare"],
     ),
     "a frame in another episode": (
         "data",
         _set_column("episode_index", lambda v, t: np.where(np.arange(len(v)) == 5, 0, v)),
+        "data",
         ["column episode_index is 0 at frame 5", "meta/episodes places that frame in episode 1"],
     ),
     "index with a duplicate": (
         "data",
         _set_column("index", lambda v, t: np.where(np.arange(len(v)) == 6, 5, v)),
+        "data",
         ["column index does not number the frames 0..11"],
     ),
     "episodes meta bounds": (
         "episodes",
         _set_column("dataset_to_index", lambda v, t: v + np.array([1, 0, 0])),
+        "episodes",
         ["columns dataset_from_index / dataset_to_index do not tile the 12 frames"],
     ),
     "episodes meta of another episode": (
         "episodes",
         _set_column("episode_index", lambda v, t: v[::-1].copy()),
-        ["column episode_index is 0 at frame 0", "places that frame in episode 2"],
+        "data",
+        ["column episode_index is 0 at frame 0", "meta/episodes places that frame in episode 2"],
     ),
     "info: one more episode": (
         "info",
         lambda info: info.update(total_episodes=4),
+        "info",
         ["declares 4 episodes but", "lists 3"],
     ),
     "info: more frames": (
         "info",
         lambda info: info.update(total_frames=13),
+        "info",
         ["meta/info.json declares 13 frames but its data files hold 12"],
     ),
     "info: action shape": (
         "info",
         lambda info: info["features"]["action"].update(shape=[3]),
+        "data",
         ["column action holds lists of 2 values, but meta/info.json declares shape (3,)"],
     ),
     "info: state dtype": (
         "info",
         lambda info: info["features"]["observation.state"].update(dtype="float64"),
+        "data",
         ["column observation.state holds float values, but meta/info.json declares float64"],
+    ),
+    "info: a feature the data lacks": (
+        "info",
+        lambda info: info["features"].update({"observation.extra": {"dtype": "float32", "shape": [1]}}),
+        "data",
+        ["lacks the column observation.extra that meta/info.json declares"],
     ),
     "info: huge frame count": (
         "info",
         lambda info: info.update(total_frames=10**12),
+        "info",
         ["declares 1000000000000 frames", "more than its data files'"],
     ),
 }
@@ -647,7 +694,7 @@ TAMPERED = {
 
 @pytest.mark.parametrize("case", list(TAMPERED))
 def test_tampered_dataset_is_one_error_naming_file_and_column(case, tmp_path, synthetic_dataset):
-    where, edit, phrases = TAMPERED[case]
+    where, edit, named, phrases = TAMPERED[case]
     root = _copy(synthetic_dataset, tmp_path / "tampered")
     path = {"data": _data_path(root), "episodes": _episodes_path(root), "info": root / "meta" / "info.json"}
     if where == "info":
@@ -657,11 +704,7 @@ def test_tampered_dataset_is_one_error_naming_file_and_column(case, tmp_path, sy
     with pytest.raises(DatasetError) as e:
         load_expert_transitions(root, trim_at_success=False)
     message = str(e.value)
-    assert "\n" not in message
-    named = str(path[where]) if where != "episodes" else str(root / "meta" / "episodes")
-    assert named in message or str(path["data"]) in message or str(root / "meta" / "info.json") in message, (
-        message
-    )
+    assert "\n" not in message and str(path[named]) in message, message
     for phrase in phrases:
         assert phrase in message, message
 

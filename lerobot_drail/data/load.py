@@ -10,7 +10,8 @@ columns it reads (the observation, `action`, `episode_index`, `index` and, when 
 can hold (frames decoding to at most `DECODED_RATIO` times the data files' bytes); the footer
 and page headers of every parquet file (data, episodes, tasks), for all their columns, must stay
 inside the file's bytes (`lerobot_drail.data.parquet_pages`, before arrow or LeRobot decodes
-anything); every column read must have the dtype and shape `meta/info.json` declares, no nulls,
+anything); every data file must hold the columns `meta/info.json` declares (all but videos)
+and no others; every column read must have the dtype and shape `meta/info.json` declares, no nulls,
 and finite values; `index` must number the frames 0..N-1; and every frame's `episode_index` must
 be the episode `meta/episodes` places it in. Anything else is one `DatasetError` naming the file
 and the column. `lerobot-drail-train` (through `load_expert_transitions`), `lerobot-drail-score`
@@ -353,8 +354,9 @@ def _column_type_problem(arrow_type: pa.DataType, dtype: str, shape: tuple[int, 
 def _open_checked(
     path: Path, columns: list[str], features: dict, shapes: dict[str, tuple[int, ...]]
 ) -> pq.ParquetFile:
-    """The data file `path`, its `columns` checked against their declared dtype and shape, and
-    their chunks and pages against the file's bytes (nothing is decoded)."""
+    """The data file `path`: its columns those `features` declares (but videos), the `columns`
+    read with their declared dtype and shape, and all chunks and pages inside the file's bytes
+    (nothing is decoded)."""
     try:
         parquet = pq.ParquetFile(path)
         schema = parquet.schema_arrow
@@ -362,9 +364,15 @@ def _open_checked(
         raise
     except (pa.ArrowException, OSError, ValueError) as e:
         raise DatasetError(f"{path} is not a readable parquet file: {one_line(e)[:200]}") from None
-    for key in columns:
+    # LeRobot reads every feature but videos from the data files, with the declared types.
+    stored = [key for key, feature in features.items() if feature.get("dtype") != "video"]
+    for key in [*columns, *stored]:
         if schema.get_field_index(key) < 0:
             raise DatasetError(f"{path} lacks the column {key} that meta/info.json declares")
+    undeclared = [name for name in schema.names if name not in features]
+    if undeclared:
+        raise DatasetError(f"{path} has the column {undeclared[0]}, which meta/info.json does not declare")
+    for key in columns:
         arrow_type = schema.field(key).type
         problem = _column_type_problem(arrow_type, features[key]["dtype"], shapes[key])
         if problem:
@@ -454,8 +462,10 @@ def _check_episodes(
     table = pa.concat_tables(tables)
     columns = {key: table.column(key).to_numpy(zero_copy_only=False) for key in EPISODE_COLUMNS}
     where = f"{root / 'meta' / 'episodes'}"
-    if any(table.column(key).null_count for key in EPISODE_COLUMNS):
-        raise DatasetError(f"{where}: its columns {', '.join(EPISODE_COLUMNS)} have missing values")
+    for path, part in zip(episode_files, tables, strict=True):
+        if any(part.column(key).null_count for key in EPISODE_COLUMNS):
+            raise DatasetError(f"{path}: its columns {', '.join(EPISODE_COLUMNS)} have missing values")
+    file_of_episode = np.repeat(np.arange(len(episode_files)), [part.num_rows for part in tables])
     if table.num_rows != info["total_episodes"]:
         raise DatasetError(
             f"{root / 'meta' / 'info.json'} declares {info['total_episodes']} episodes but {where} lists "
@@ -468,8 +478,9 @@ def _check_episodes(
     if len(stop) == 0 or len(broken) or stop[-1] != len(episode):
         at = int(broken[0]) if len(broken) else len(stop) - 1
         span = f" (frames {int(start[at])}..{int(stop[at])} of one)" if at >= 0 else ""
+        named = episode_files[file_of_episode[order[at]]] if at >= 0 else where
         raise DatasetError(
-            f"{where}: columns dataset_from_index / dataset_to_index do not tile the {len(episode)} frames "
+            f"{named}: columns dataset_from_index / dataset_to_index do not tile the {len(episode)} frames "
             f"into episodes{span}"
         )
     expected = np.repeat(columns["episode_index"][order], stop - start)
