@@ -737,3 +737,66 @@ def test_tampered_dataset_stops_train_and_conversion_before_anything_is_written(
     with pytest.raises(DatasetError, match="NaN/Inf values in action"):
         write_atomically(target, lambda tmp: shutil.copytree(root, tmp))
     assert not target.exists() and _leftovers(tmp_path) == []
+
+
+def _with_page_field(path: Path, column: str, field: tuple, value: int) -> None:
+    """Set `field` of the first data page header of `column` in the parquet file `path` to
+    `value`, the header kept at its length (scripts/bench/fuzz_inputs.py's forger)."""
+    from test_convert_original import _fuzz_inputs
+
+    fuzz, data = _fuzz_inputs(), path.read_bytes()
+    page = next(p for c, p in fuzz.page_headers(data) if c.split(".")[0] == column and p.page_type == 0)
+    fields = {**page.fields}
+    fuzz._set(fields, field, value)
+    path.write_bytes(fuzz.replace_page_header(data, page, fields))
+
+
+def _with_chunk_field(path: Path, column: str, field: int, value: int) -> None:
+    """Set `field` of the ColumnMetaData of `column` (row group 0) in the footer of `path`."""
+    from test_convert_original import _fuzz_inputs
+
+    fuzz = _fuzz_inputs()
+
+    def edit(footer: dict) -> None:
+        leaf = [name.split(".")[0] for name in fuzz._leaf_names(footer)].index(column)
+        fuzz._set(footer, (4, 0, 1, leaf, 3, field), value)
+
+    path.write_bytes(fuzz.replace_footer(path.read_bytes(), edit))
+
+
+HOSTILE_PAGES = {
+    # name: (edit of the data file, phrases of the error)
+    "a page decompressing to 1 GiB": (
+        lambda path: _with_page_field(path, "action", (2,), 1 << 30),
+        ["column action (row group 0) has pages declaring 10737418", "more than its 10 values in 104 bytes"],
+    ),
+    "a page of 2^30 values": (
+        lambda path: _with_page_field(path, "action", (5, 1), 1 << 30),
+        ["column action (row group 0) has pages holding 1073741824 values but declares 10"],
+    ),
+    "a page past its chunk": (
+        lambda path: _with_page_field(path, "observation", (3,), 1 << 20),
+        ["column observation.state (row group 0) has a page at byte", "past its chunk's end"],
+    ),
+    "a chunk of 2^40 values": (
+        lambda path: _with_chunk_field(path, "action", 5, 1 << 40),
+        ["column action (row group 0) holds 1099511627776 values for its 5 rows, not 2 per row"],
+    ),
+    "a chunk past the file's end": (
+        lambda path: _with_chunk_field(path, "index", 7, 1 << 40),
+        ["column index (row group 0) declares bytes", "outside the file's"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(HOSTILE_PAGES))
+def test_parquet_declaring_more_than_it_holds_is_refused_before_decoding(case, tmp_path, synthetic_dataset):
+    edit, phrases = HOSTILE_PAGES[case]
+    root = _copy(synthetic_dataset, tmp_path / "hostile")
+    edit(_data_path(root))
+    with pytest.raises(DatasetError) as e:
+        load_expert_transitions(root, trim_at_success=False)
+    message = str(e.value)
+    assert "\n" not in message and message.startswith(f"refusing {_data_path(root)}: "), message
+    for phrase in phrases:
+        assert phrase in message, message

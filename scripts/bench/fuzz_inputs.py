@@ -851,23 +851,20 @@ def _set(struct: dict, path: tuple, new: int) -> None:
 def edit_footer(rng: random.Random, data: bytes) -> bytes:
     """A random integer of the parquet footer (row counts, value counts, sizes, offsets, types,
     schema) replaced by an `interesting` one; the footer re-encoded at the file's end."""
-    from lerobot_drail.data.parquet_pages import CompactReader
 
-    length = int.from_bytes(data[-8:-4], "little")
-    start = len(data) - 8 - length
-    footer = CompactReader(data, start, len(data) - 8).struct()
-    paths = list(integer_paths(footer))
-    # FileMetaData 3: num_rows; 4: row groups (RowGroup 1: columns, 2: bytes, 3: num_rows;
-    # ColumnChunk 3: ColumnMetaData, whose 5..11 are value counts, sizes and page offsets).
-    read = {i for i, name in enumerate(_leaf_names(footer)) if name.split(".")[0] in READ_COLUMNS}
-    sizes = [p for p in paths if p == (3,) or (p[0] == 4 and len(p) == 3 and p[2] in (2, 3))]
-    sizes += [
-        p for p in paths if len(p) == 6 and p[0] == 4 and p[3] in read and p[4] == 3 and 5 <= p[5] <= 11
-    ]
-    path = rng.choice(sizes if sizes and rng.random() < 0.8 else paths)
-    _set(footer, path, interesting(rng, _get(footer, path)))
-    encoded = encode_struct(footer)
-    return data[:start] + encoded + len(encoded).to_bytes(4, "little") + b"PAR1"
+    def edit(footer: dict) -> None:
+        paths = list(integer_paths(footer))
+        # FileMetaData 3: num_rows; 4: row groups (RowGroup 1: columns, 2: bytes, 3: num_rows;
+        # ColumnChunk 3: ColumnMetaData, whose 5..11 are value counts, sizes and page offsets).
+        read = {i for i, name in enumerate(_leaf_names(footer)) if name.split(".")[0] in READ_COLUMNS}
+        sizes = [p for p in paths if p == (3,) or (p[0] == 4 and len(p) == 3 and p[2] in (2, 3))]
+        sizes += [
+            p for p in paths if len(p) == 6 and p[0] == 4 and p[3] in read and p[4] == 3 and 5 <= p[5] <= 11
+        ]
+        path = rng.choice(sizes if sizes and rng.random() < 0.8 else paths)
+        _set(footer, path, interesting(rng, _get(footer, path)))
+
+    return replace_footer(data, edit)
 
 
 READ_COLUMNS = ("observation", "action", "episode_index", "index", "dataset_from_index", "dataset_to_index")
@@ -886,34 +883,35 @@ def _leaf_names(footer: dict) -> list[str]:
     return names
 
 
-def edit_page_header(rng: random.Random, data: bytes) -> bytes | None:
-    """A random integer of one page header (sizes, value counts, encodings, types) replaced by
-    an `interesting` one, the header kept at its length (its statistics dropped to make room,
-    unknown fields, which readers skip, to fill it); None where it does not fit."""
+def page_headers(data: bytes) -> list[tuple[str, Any]]:
+    """(leaf column path, `parquet_pages.PageHeader`) of every page of the parquet file `data`."""
     import pyarrow.parquet as pq
 
     from lerobot_drail.data import parquet_pages as pp
 
     metadata = pq.ParquetFile(io.BytesIO(data)).metadata
-    pages, read = [], []
+    pages = []
     for group in range(metadata.num_row_groups):
         for column in range(metadata.num_columns):
             chunk = metadata.row_group(group).column(column)
-            is_read = chunk.path_in_schema.split(".")[0] in READ_COLUMNS
             pos = chunk.data_page_offset
             if chunk.has_dictionary_page and 0 < (chunk.dictionary_page_offset or 0) < pos:
                 pos = chunk.dictionary_page_offset
             end = pos + chunk.total_compressed_size
             while pos < end:
                 page = pp.read_page_header(data, pos, end)
-                (read if is_read else pages).append(page)
+                pages.append((chunk.path_in_schema, page))
                 pos += page.header_bytes + page.compressed_size
-    page = rng.choice(read if read and rng.random() < 0.8 else pages + read)
-    fields = copy.deepcopy(page.fields)
-    paths = list(integer_paths(fields))
-    main = [p for p in paths if p in ((2,), (3,), (5, 1), (7, 1), (8, 1), (8, 3), (8, 5), (8, 6))]
-    path = rng.choice(main if rng.random() < 0.8 else paths)
-    _set(fields, path, interesting(rng, _get(fields, path)))
+    return pages
+
+
+def replace_page_header(data: bytes, page: Any, fields: dict[int, tuple[int, Any]]) -> bytes | None:
+    """`data` with the header of `page` replaced by `fields`, kept at its length (its statistics
+    dropped to make room, unknown fields, which readers skip, to fill it); None where it does
+    not fit."""
+    from lerobot_drail.data import parquet_pages as pp
+
+    fields = copy.deepcopy(fields)
     if len(encode_struct(fields)) > page.header_bytes:
         for sub, stats in ((pp.DATA_PAGE_HEADER, 5), (pp.DATA_PAGE_HEADER_V2, 8)):
             if sub in fields:
@@ -927,6 +925,33 @@ def edit_page_header(rng: random.Random, data: bytes) -> bytes | None:
     header = encode_struct(fields)
     assert len(header) == page.header_bytes
     return data[: page.start] + header + data[page.start + page.header_bytes :]
+
+
+def edit_page_header(rng: random.Random, data: bytes) -> bytes | None:
+    """A random integer of one page header (sizes, value counts, encodings, types) replaced by
+    an `interesting` one (`replace_page_header`); None where it does not fit."""
+    read, others = [], []
+    for column, page in page_headers(data):
+        (read if column.split(".")[0] in READ_COLUMNS else others).append(page)
+    page = rng.choice(read if read and rng.random() < 0.8 else others + read)
+    fields = copy.deepcopy(page.fields)
+    paths = list(integer_paths(fields))
+    main = [p for p in paths if p in ((2,), (3,), (5, 1), (7, 1), (8, 1), (8, 3), (8, 5), (8, 6))]
+    path = rng.choice(main if rng.random() < 0.8 else paths)
+    _set(fields, path, interesting(rng, _get(fields, path)))
+    return replace_page_header(data, page, fields)
+
+
+def replace_footer(data: bytes, edit: Callable[[dict], None]) -> bytes:
+    """`data` with its parquet footer parsed, changed by `edit`, and re-encoded at its end."""
+    from lerobot_drail.data.parquet_pages import CompactReader
+
+    length = int.from_bytes(data[-8:-4], "little")
+    start = len(data) - 8 - length
+    footer = CompactReader(data, start, len(data) - 8).struct()
+    edit(footer)
+    encoded = encode_struct(footer)
+    return data[:start] + encoded + len(encoded).to_bytes(4, "little") + b"PAR1"
 
 
 # --- mutations of datasets ---------------------------------------------------------------------
