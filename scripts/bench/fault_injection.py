@@ -220,7 +220,10 @@ def main() -> int:
     rng = random.Random(opts.seed)
     attempts: list[str] = []
     resume = "false"
-    faults = ["kill"] * opts.kills + ["disk full"] * opts.disk_full + ["none"]
+    # The full disks come after the first kill and before the others: a later kill may land in
+    # the final evaluation and leave the run finished, with no fault left to inject.
+    first = ["kill"] * min(opts.kills, 1)
+    faults = [*first, *["disk full"] * opts.disk_full, *["kill"] * (opts.kills - len(first)), "none"]
     for attempt, planned in enumerate(faults):
         # The first kill lands before the first checkpoint (right after metrics.jsonl appears);
         # each later one at a random moment between the last checkpoint and the end: up to
