@@ -156,7 +156,10 @@ def check_dataset(
     required = [obs_key, ACTION, "episode_index", "index"] + ([SUCCESS_KEY] if with_success else [])
     missing = [key for key in required if key not in features]
     if missing:
-        raise DatasetError(f"dataset {root} lacks the required feature(s) {', '.join(missing)}")
+        raise DatasetError(
+            f"dataset {root} lacks the required feature(s) {', '.join(missing)} "
+            f"(it has {', '.join(sorted(features)) or 'none'})"
+        )
     for key, dtypes in (
         (obs_key, ("image",) if is_image else ("float32", "float64")),
         (ACTION, ("float32", "float64")),
@@ -175,15 +178,7 @@ def check_dataset(
         key: image_shape if key == IMAGE_KEY else _feature_shape(root, features, key) for key in required
     }
     if task is not None:
-        for key, shape, expected in (
-            (OBS_STATE, None if is_image else shapes[OBS_STATE], None if is_image else (task.obs_dim,)),
-            (ACTION, shapes[ACTION], (task.action_dim,)),
-        ):
-            if shape != expected:
-                dim = shape[0] if shape else None
-                raise DatasetError(
-                    f"dataset {root} has {key} of dim {dim} but task {task.name} expects {expected[0]}"
-                )
+        check_dims(root, task, None if is_image else shapes[OBS_STATE][0], shapes[ACTION][0])
     files = sorted((root / "data").glob("*/*.parquet"))
     if not files:
         raise DatasetError(f"dataset {root} has no data files (data/*/*.parquet)")
@@ -248,6 +243,67 @@ def check_dataset(
         episode_index=episode.astype(np.int64),
         success=None if success is None else success.astype(bool),
     )
+
+
+def check_dims(root: Path, task: TaskSpec, obs_dim: int | None, action_dim: int) -> None:
+    """Raises one DatasetError naming every feature whose dim differs from what `task`'s env
+    gives (`observation.state`) or takes (`action`); `obs_dim` None for a pixel task."""
+    wrong = []
+    if obs_dim is not None and obs_dim != task.obs_dim:
+        wrong.append(
+            f"{OBS_STATE} has dim {obs_dim} where the env gives {task.obs_dim} ({describe_names(task.obs_names)})"
+        )
+    if action_dim != task.action_dim:
+        wrong.append(
+            f"{ACTION} has dim {action_dim} where the env takes {task.action_dim} "
+            f"({describe_names(task.action_names)})"
+        )
+    if wrong:
+        raise DatasetError(
+            f"dataset {root} does not match task {task.name}: {'; '.join(wrong)}. Its frames must be "
+            "the env's own observations and actions (record them with lerobot-drail-convert "
+            f"--task={task.name})"
+        )
+
+
+def actions_outside_bounds(
+    actions: np.ndarray, low: np.ndarray, high: np.ndarray, tolerance: float = 1e-3
+) -> str | None:
+    """What lies outside the env's action box (by more than `tolerance` of each dim's width), as
+    one sentence naming the dims and their recorded ranges; None when every action is inside.
+    The env clips such actions, while the discriminator sees them as recorded: usually a sign of
+    actions in other units (normalised, degrees) than the env's."""
+    low, high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    slack = tolerance * np.where(np.isfinite(high - low), high - low, 0.0)
+    lo, hi = actions.min(axis=0), actions.max(axis=0)
+    dims = np.flatnonzero((lo < low - slack) | (hi > high + slack))
+    if not len(dims):
+        return None
+    ranges = ", ".join(
+        f"action[{d}] in [{lo[d]:.3g}, {hi[d]:.3g}] (env [{low[d]:.3g}, {high[d]:.3g}])" for d in dims[:6]
+    )
+    more = f" and {len(dims) - 6} more dims" if len(dims) > 6 else ""
+    return (
+        f"its actions leave the env's action bounds: {ranges}{more}; the env clips them, the "
+        "discriminator sees them as recorded (actions in other units than the env's?)"
+    )
+
+
+def describe_names(names: tuple[str, ...] | list[str]) -> str:
+    """Feature names, a run `key_0 .. key_{n-1}` written as `key (n)`: `observation (4) +
+    desired_goal (2)`; at most eight blocks, then how many more."""
+    blocks: list[list[Any]] = []  # [stem, count]
+    for name in names:
+        stem, _, index = name.rpartition("_")
+        if stem and index.isdigit() and blocks and blocks[-1][0] == stem and int(index) == blocks[-1][1]:
+            blocks[-1][1] += 1
+        elif stem and index == "0":
+            blocks.append([stem, 1])
+        else:
+            blocks.append([name, 0])
+    parts = [f"{stem} ({n})" if n else stem for stem, n in blocks]
+    shown = parts[:8] + ([f"{len(parts) - 8} more"] if len(parts) > 8 else [])
+    return " + ".join(shown) if all(n for _, n in blocks) else ", ".join(shown)
 
 
 def check_fraction(fraction: float) -> float:

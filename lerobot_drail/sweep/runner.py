@@ -5,8 +5,10 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -31,7 +33,7 @@ def convert_dataset(run: Run, cwd: str) -> None:
     cmd = [sys.executable, "-m", "lerobot_drail.scripts.convert", f"--task={run.task}", f"--root={root}"]
     cmd += [a for a in run.convert if not a.startswith(("--root=", "--task="))]
     print(f"recording the dataset {root}: {subprocess.list2cmdline(cmd)}", flush=True)
-    rc = subprocess.call(cmd, cwd=cwd)
+    rc = worker.call(cmd, cwd=cwd)
     if rc != 0:
         raise RuntimeError(f"recording {root} failed (exit status {rc})")
 
@@ -41,12 +43,15 @@ RAY_WORKER_NICENESS = "RAY_worker_niceness"
 
 
 def init_ray(address: str | None, num_cpus: float | None) -> None:
-    """Connect to `address` (or $RAY_ADDRESS), else start an embedded local Ray."""
+    """Connect to `address` (or $RAY_ADDRESS), else start an embedded local Ray. The process's
+    SIGTERM handler stays as it was (`ray.init` replaces it with an exit, which would leave the
+    sweep's trainers to be killed rather than stopped, see `run_all`)."""
     import ray
 
     if ray.is_initialized():
         return
     address = address or os.environ.get("RAY_ADDRESS") or None
+    sigterm_handler = signal.getsignal(signal.SIGTERM)
     if address:
         ray.init(address=address, log_to_driver=False)
     else:
@@ -54,6 +59,8 @@ def init_ray(address: str | None, num_cpus: float | None) -> None:
         # trainers run at the sweep's own priority instead.
         os.environ.setdefault(RAY_WORKER_NICENESS, "0")
         ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+    if sigterm_handler is not None and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, sigterm_handler)
 
 
 # Where an embedded or connected Ray's own output goes: `<sweep folder>/ray.log`.
@@ -127,7 +134,9 @@ def node_failure(exc: BaseException) -> bool:
     the result's owner or the result was lost, the task was cancelled, or a Ray system error,
     also wrapped in a `RayTaskError`), rather than failing on its own: a trainer that fails
     returns its exit status, and an exception of the task's own code is a `RayTaskError`
-    wrapping that exception."""
+    wrapping that exception. A cancelled task is one whose Ray worker was interrupted (with its
+    node going down): the sweep's own cancels, when it stops (`stop_tasks`), end `run_all`, so
+    their results never reach this test and are never retried."""
     from ray import exceptions as rex
 
     lost = (
@@ -135,7 +144,7 @@ def node_failure(exc: BaseException) -> bool:
         rex.WorkerCrashedError,
         rex.LocalRayletDiedError,
         rex.ObjectLostError,  # OwnerDiedError, ObjectFetchTimedOutError, ...
-        rex.TaskCancelledError,  # the sweep never cancels its tasks itself
+        rex.TaskCancelledError,  # not by the sweep: its own cancels end run_all
         rex.RaySystemError,
     )
     if isinstance(exc, rex.RayTaskError):
@@ -209,8 +218,10 @@ def run_all(
     """Run `runs` as Ray tasks, at most `concurrency` at once; print one line per finished run
     with the overall count and an ETA. A run lost with its node or Ray worker (`node_failure`)
     is submitted again, up to `max_node_retries` times, and resumes from its last checkpoint
-    wherever Ray places it (one line per retry); a trainer's own failure is not retried.
-    Returns the runs that failed."""
+    wherever Ray places it (one line per retry); a trainer's own failure is not retried. An
+    interrupt (Ctrl-C, SIGTERM) cancels the running tasks, whose trainers then stop as on their
+    own Ctrl-C (see `worker.call`), waits for them and is re-raised with a message that says how
+    to continue. Returns the runs that failed."""
     import ray
 
     ray.cloudpickle.register_pickle_by_value(worker)
@@ -221,48 +232,72 @@ def run_all(
     attempts: dict[Path, int] = {}
     durations: list[float] = []
     started = time.monotonic()
-    while pending or in_flight:
-        while pending and len(in_flight) < concurrency:
-            run = pending.pop(0)
-            state = run_state(run.folder)
-            attempts[run.folder] = attempt = attempts.get(run.folder, 0) + 1
-            ref = task.remote(
-                run.command(state), str(run.folder), str(log_path(run)), state is RunState.NEW, cwd, attempt
-            )
-            in_flight[ref] = (run, time.monotonic())
-        ready, _ = ray.wait(list(in_flight), num_returns=1)
-        run, submitted = in_flight.pop(ready[0])
-        try:
-            rc, seconds = ray.get(ready[0])
-        except Exception as e:  # a node or worker lost, or the task raised
-            attempt, limit, lost = attempts[run.folder], 1 + max_node_retries, node_failure(e)
-            if lost and run_state(run.folder) is RunState.FINISHED:
-                rc, seconds = 0, time.monotonic() - submitted  # lost after its final checkpoint
-            elif lost and attempt < limit:
-                where = note_node_failure(run, e, attempt, limit)
-                echo(
-                    f"retrying {run.name} after node failure (attempt {attempt + 1}/{limit}): {type(e).__name__}{where}"
+    try:
+        while pending or in_flight:
+            while pending and len(in_flight) < concurrency:
+                run = pending.pop(0)
+                state = run_state(run.folder)
+                attempts[run.folder] = attempt = attempts.get(run.folder, 0) + 1
+                ref = task.remote(
+                    run.command(state),
+                    str(run.folder),
+                    str(log_path(run)),
+                    state is RunState.NEW,
+                    cwd,
+                    attempt,
                 )
-                pending.insert(0, run)  # resumes from its last checkpoint (run_state above)
-                continue
-            else:  # the run is left to a rerun of the sweep
-                if lost:
-                    note_node_failure(run, e, attempt, limit)
-                rc, seconds = -1, 0.0
-                echo(f"  ({type(e).__name__}: {' '.join(str(e).split())[:200]})")
-        n_done += 1
-        remaining = len(pending) + len(in_flight)
-        if rc == 0:
-            durations.append(seconds)
-            eta = remaining * (sum(durations) / len(durations)) / concurrency
-            status = f"finished {run.name}: {result_text(run)} ({duration(seconds)})"
-        else:
-            failed.append(run)
-            eta = None
-            if durations:
+                in_flight[ref] = (run, time.monotonic())
+            ready, _ = ray.wait(list(in_flight), num_returns=1)
+            run, submitted = in_flight.pop(ready[0])
+            try:
+                rc, seconds = ray.get(ready[0])
+            except Exception as e:  # a node or worker lost, or the task raised
+                attempt, limit, lost = attempts[run.folder], 1 + max_node_retries, node_failure(e)
+                if lost and run_state(run.folder) is RunState.FINISHED:
+                    rc, seconds = 0, time.monotonic() - submitted  # lost after its final checkpoint
+                elif lost and attempt < limit:
+                    where = note_node_failure(run, e, attempt, limit)
+                    echo(
+                        f"retrying {run.name} after node failure (attempt {attempt + 1}/{limit}): {type(e).__name__}{where}"
+                    )
+                    pending.insert(0, run)  # resumes from its last checkpoint (run_state above)
+                    continue
+                else:  # the run is left to a rerun of the sweep
+                    if lost:
+                        note_node_failure(run, e, attempt, limit)
+                    rc, seconds = -1, 0.0
+                    echo(f"  ({type(e).__name__}: {' '.join(str(e).split())[:200]})")
+            n_done += 1
+            remaining = len(pending) + len(in_flight)
+            if rc == 0:
+                durations.append(seconds)
                 eta = remaining * (sum(durations) / len(durations)) / concurrency
-            status = f"FAILED {run.name} (exit status {rc}; log {log_path(run)})"
-        eta_text = f", ETA {duration(eta)}" if eta is not None and remaining else ""
-        elapsed = duration(time.monotonic() - started)
-        echo(f"[{n_done}/{n_total}] {status}; {remaining} to go, {elapsed} elapsed{eta_text}")
+                status = f"finished {run.name}: {result_text(run)} ({duration(seconds)})"
+            else:
+                failed.append(run)
+                eta = None
+                if durations:
+                    eta = remaining * (sum(durations) / len(durations)) / concurrency
+                status = f"FAILED {run.name} (exit status {rc}; log {log_path(run)})"
+            eta_text = f", ETA {duration(eta)}" if eta is not None and remaining else ""
+            elapsed = duration(time.monotonic() - started)
+            echo(f"[{n_done}/{n_total}] {status}; {remaining} to go, {elapsed} elapsed{eta_text}")
+    except KeyboardInterrupt as e:
+        # The sweep stops: its running runs are cancelled, never retried nor counted as lost.
+        stopped = stop_tasks(list(in_flight))
+        raise type(e)(
+            f"its {stopped} running training run(s) stopped, each keeping its last checkpoint"
+        ) from None
     return failed
+
+
+def stop_tasks(refs: list) -> int:
+    """Cancel the Ray tasks `refs` and wait for them to end (their trainers get SIGTERM and stop
+    within `worker.STOP_GRACE_S`); returns how many there were."""
+    import ray
+
+    for ref in refs:
+        ray.cancel(ref)
+    if refs:
+        ray.wait(refs, num_returns=len(refs), timeout=worker.STOP_GRACE_S + 30)
+    return len(refs)
