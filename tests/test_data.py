@@ -12,6 +12,7 @@ import types
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
 import torch
 
@@ -526,3 +527,296 @@ def test_card_template_errors(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match=r"unknown placeholders \['not_a_field'\]"):
         record_expert_dataset(MAZE, tmp_path / "maze", REPO_ID, n_episodes=1)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cards"]
+
+
+# --- tampered datasets: one error naming the file and the column, before anything is computed ---
+
+
+def _data_path(root: Path) -> Path:
+    return sorted((root / "data").glob("*/*.parquet"))[0]
+
+
+def _episodes_path(root: Path) -> Path:
+    return sorted((root / "meta" / "episodes").glob("*/*.parquet"))[0]
+
+
+def _edit_parquet(path: Path, edit) -> None:
+    import pyarrow.parquet as pq
+
+    pq.write_table(edit(pq.read_table(path)), path)
+
+
+def _set_column(name: str, make):
+    """An edit replacing column `name` of a table by `make(values as numpy, table)`."""
+    import pyarrow as pa
+
+    def edit(table):
+        column = table.column(name)
+        values = np.array(column.to_pylist())
+        new = make(values, table)
+        new = new if isinstance(new, pa.Array) else pa.array(new)
+        return table.set_column(table.schema.get_field_index(name), name, new)
+
+    return edit
+
+
+def _vectors(values: np.ndarray, dtype=np.float32):
+    import pyarrow as pa
+
+    values = np.asarray(values, dtype=dtype)
+    return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), values.shape[1])
+
+
+def _float_lists(rows: list):
+    import pyarrow as pa
+
+    return pa.array([None if r is None else list(r) for r in rows], type=pa.list_(pa.float32()))
+
+
+def _with_value(values: np.ndarray, row: int, col: int, value: float) -> np.ndarray:
+    values = values.astype(np.float32)
+    values[row, col] = value
+    return values
+
+
+TAMPERED = {
+    # name: (file edited, its edit, file the error names, phrases of the error)
+    "NaN action": (
+        "data",
+        _set_column("action", lambda v, t: _vectors(_with_value(v, 4, 1, np.nan))),
+        "data",
+        ["NaN/Inf values in action", "first at index 4"],
+    ),
+    "Inf state": (
+        "data",
+        _set_column("observation.state", lambda v, t: _vectors(_with_value(v, 7, 0, -np.inf))),
+        "data",
+        ["NaN/Inf values in observation.state", "first at index 7"],
+    ),
+    "float64 action": (
+        "data",
+        _set_column("action", lambda v, t: _vectors(v, np.float64)),
+        "data",
+        ["column action holds double values, but meta/info.json declares float32"],
+    ),
+    "int64 action": (
+        "data",
+        _set_column("action", lambda v, t: _vectors(v, np.int64)),
+        "data",
+        ["column action holds int64 values, but meta/info.json declares float32"],
+    ),
+    "action of 3 values": (
+        "data",
+        _set_column("action", lambda v, t: _vectors(np.pad(v, ((0, 0), (0, 1))))),
+        "data",
+        ["column action holds lists of 3 values, but meta/info.json declares shape (2,)"],
+    ),
+    "a state row of 4 values": (
+        "data",
+        _set_column(
+            "observation.state", lambda v, t: _float_lists([r if i != 2 else r[:4] for i, r in enumerate(v)])
+        ),
+        "data",
+        ["column observation.state (row group 0) holds 70 values for its 12 rows, not 6 per row"],
+    ),
+    "a missing action": (
+        "data",
+        _set_column("action", lambda v, t: _float_lists([None if i == 3 else r for i, r in enumerate(v)])),
+        "data",
+        ["column action (row group 0) holds 23 values for its 12 rows, not 2 per row"],
+    ),
+    "no action column": (
+        "data",
+        lambda t: t.remove_column(t.schema.get_field_index("action")),
+        "data",
+        ["lacks the column action that meta/info.json declares"],
+    ),
+    "no observation.state column": (
+        "data",
+        lambda t: t.remove_column(t.schema.get_field_index("observation.state")),
+        "data",
+        ["lacks the column observation.state that meta/info.json declares"],
+    ),
+    "no episode_index column": (
+        "data",
+        lambda t: t.remove_column(t.schema.get_field_index("episode_index")),
+        "data",
+        ["lacks the column episode_index that meta/info.json declares"],
+    ),
+    "an undeclared column": (
+        "data",
+        lambda t: t.append_column("observation.extra", pa.array(np.zeros(t.num_rows, dtype=np.float32))),
+        "data",
+        ["has the column observation.extra, which meta/info.json does not declare"],
+    ),
+    "a frame in another episode": (
+        "data",
+        _set_column("episode_index", lambda v, t: np.where(np.arange(len(v)) == 5, 0, v)),
+        "data",
+        ["column episode_index is 0 at frame 5", "meta/episodes places that frame in episode 1"],
+    ),
+    "index with a duplicate": (
+        "data",
+        _set_column("index", lambda v, t: np.where(np.arange(len(v)) == 6, 5, v)),
+        "data",
+        ["column index does not number the frames 0..11"],
+    ),
+    "episodes meta bounds": (
+        "episodes",
+        _set_column("dataset_to_index", lambda v, t: v + np.array([1, 0, 0])),
+        "episodes",
+        ["columns dataset_from_index / dataset_to_index do not tile the 12 frames"],
+    ),
+    "episodes meta of another episode": (
+        "episodes",
+        _set_column("episode_index", lambda v, t: v[::-1].copy()),
+        "data",
+        ["column episode_index is 0 at frame 0", "meta/episodes places that frame in episode 2"],
+    ),
+    "info: one more episode": (
+        "info",
+        lambda info: info.update(total_episodes=4),
+        "info",
+        ["declares 4 episodes but", "lists 3"],
+    ),
+    "info: more frames": (
+        "info",
+        lambda info: info.update(total_frames=13),
+        "info",
+        ["meta/info.json declares 13 frames but its data files hold 12"],
+    ),
+    "info: action shape": (
+        "info",
+        lambda info: info["features"]["action"].update(shape=[3]),
+        "data",
+        ["column action holds lists of 2 values, but meta/info.json declares shape (3,)"],
+    ),
+    "info: state dtype": (
+        "info",
+        lambda info: info["features"]["observation.state"].update(dtype="float64"),
+        "data",
+        ["column observation.state holds float values, but meta/info.json declares float64"],
+    ),
+    "info: a feature the data lacks": (
+        "info",
+        lambda info: info["features"].update({"observation.extra": {"dtype": "float32", "shape": [1]}}),
+        "data",
+        ["lacks the column observation.extra that meta/info.json declares"],
+    ),
+    "info: huge frame count": (
+        "info",
+        lambda info: info.update(total_frames=10**12),
+        "info",
+        ["declares 1000000000000 frames", "more than its data files'"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(TAMPERED))
+def test_tampered_dataset_is_one_error_naming_file_and_column(case, tmp_path, synthetic_dataset):
+    where, edit, named, phrases = TAMPERED[case]
+    root = _copy(synthetic_dataset, tmp_path / "tampered")
+    path = {"data": _data_path(root), "episodes": _episodes_path(root), "info": root / "meta" / "info.json"}
+    if where == "info":
+        _edit_info(root, edit)
+    else:
+        _edit_parquet(path[where], edit)
+    with pytest.raises(DatasetError) as e:
+        load_expert_transitions(root, trim_at_success=False)
+    message = str(e.value)
+    assert "\n" not in message and str(path[named]) in message, message
+    for phrase in phrases:
+        assert phrase in message, message
+
+
+def test_tampered_dataset_stops_train_and_conversion_before_anything_is_written(
+    tmp_path, synthetic_dataset, capsys
+):
+    from lerobot_drail.data.writer import write_atomically
+    from lerobot_drail.scripts import train as train_cmd
+
+    root = _copy(synthetic_dataset, tmp_path / "tampered")
+    _edit_parquet(_data_path(root), TAMPERED["NaN action"][1])
+    run = tmp_path / "run"
+    argv = [
+        "--config_path=configs/maze/bc.yaml",
+        f"--dataset.root={root}",
+        f"--output_dir={run}",
+        "--epochs=1",
+    ]
+    with pytest.raises(SystemExit) as exc:
+        train_cmd.main(argv)
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("error:")]
+    assert exc.value.code == 2 and len(errors) == 1 and "Traceback" not in err, err
+    assert str(_data_path(root)) in errors[0] and "NaN/Inf values in action" in errors[0]
+    assert not (run / "checkpoints").exists() and not (run / "metrics.jsonl").exists()
+
+    # A converter whose output does not pass the loaders' check never replaces anything.
+    target = tmp_path / "converted"
+    with pytest.raises(DatasetError, match="NaN/Inf values in action"):
+        write_atomically(target, lambda tmp: shutil.copytree(root, tmp))
+    assert not target.exists() and _leftovers(tmp_path) == []
+
+
+def _with_page_field(path: Path, column: str, field: tuple, value: int) -> None:
+    """Set `field` of the first data page header of `column` in the parquet file `path` to
+    `value`, the header kept at its length (scripts/bench/fuzz_inputs.py's forger)."""
+    from test_convert_original import _fuzz_inputs
+
+    fuzz, data = _fuzz_inputs(), path.read_bytes()
+    page = next(p for c, p in fuzz.page_headers(data) if c.split(".")[0] == column and p.page_type == 0)
+    fields = {**page.fields}
+    fuzz._set(fields, field, value)
+    path.write_bytes(fuzz.replace_page_header(data, page, fields))
+
+
+def _with_chunk_field(path: Path, column: str, field: int, value: int) -> None:
+    """Set `field` of the ColumnMetaData of `column` (row group 0) in the footer of `path`."""
+    from test_convert_original import _fuzz_inputs
+
+    fuzz = _fuzz_inputs()
+
+    def edit(footer: dict) -> None:
+        leaf = [name.split(".")[0] for name in fuzz._leaf_names(footer)].index(column)
+        fuzz._set(footer, (4, 0, 1, leaf, 3, field), value)
+
+    path.write_bytes(fuzz.replace_footer(path.read_bytes(), edit))
+
+
+HOSTILE_PAGES = {
+    # name: (edit of the data file, phrases of the error)
+    "a page decompressing to 1 GiB": (
+        lambda path: _with_page_field(path, "action", (2,), 1 << 30),
+        ["column action (row group 0) has pages declaring 10737418", "more than its 10 values in 104 bytes"],
+    ),
+    "a page of 2^30 values": (
+        lambda path: _with_page_field(path, "action", (5, 1), 1 << 30),
+        ["column action (row group 0) has pages holding 1073741824 values but declares 10"],
+    ),
+    "a page past its chunk": (
+        lambda path: _with_page_field(path, "observation", (3,), 1 << 20),
+        ["column observation.state (row group 0) has a page at byte", "past its chunk's end"],
+    ),
+    "a chunk of 2^40 values": (
+        lambda path: _with_chunk_field(path, "action", 5, 1 << 40),
+        ["column action (row group 0) holds 1099511627776 values for its 5 rows, not 2 per row"],
+    ),
+    "a chunk past the file's end": (
+        lambda path: _with_chunk_field(path, "index", 7, 1 << 40),
+        ["column index (row group 0) declares bytes", "outside the file's"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(HOSTILE_PAGES))
+def test_parquet_declaring_more_than_it_holds_is_refused_before_decoding(case, tmp_path, synthetic_dataset):
+    edit, phrases = HOSTILE_PAGES[case]
+    root = _copy(synthetic_dataset, tmp_path / "hostile")
+    edit(_data_path(root))
+    with pytest.raises(DatasetError) as e:
+        load_expert_transitions(root, trim_at_success=False)
+    message = str(e.value)
+    assert "\n" not in message and message.startswith(f"refusing {_data_path(root)}: "), message
+    for phrase in phrases:
+        assert phrase in message, message

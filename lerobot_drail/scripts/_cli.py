@@ -3,9 +3,9 @@
 `cli_entry` turns a `@parser.wrap()`-decorated function into a console-script `main` that
 prints expected failures as one `error: ...` line on stderr (no traceback) and exits non-zero:
 2 for bad input (config values, paths, parse errors, corrupt files, an output another process is
-writing), 1 for a `CommandError`, 3 for a training run that diverged (`DivergenceError`). An
-interrupt (Ctrl-C) prints one `interrupted: ...` line (what the command says about continuing)
-and exits 130, as shells do for SIGINT; SIGTERM (what schedulers, Ray and container stops send)
+writing) and for a write that ran out of space, 1 for a `CommandError`, 3 for a training run
+that diverged (`DivergenceError`). An interrupt (Ctrl-C) prints one `interrupted: ...` line
+(what the command says about continuing) and exits 130, as shells do for SIGINT; SIGTERM (what schedulers, Ray and container stops send)
 stops the command the same way, with one `terminated: ...` line and exit status 143 (128 + 15).
 
 Commands made with `cli_entry(fn, named_configs=...)` also take `--config=<name>`, a config
@@ -28,6 +28,7 @@ from typing import Any
 
 from draccus.utils import DecodingError, DraccusException, ParsingError
 
+from lerobot_drail.io.files import NoSpaceError
 from lerobot_drail.io.locks import BusyError
 from lerobot_drail.runs.divergence import DivergenceError
 
@@ -55,6 +56,7 @@ INPUT_ERRORS: tuple[type[BaseException], ...] = (
     BusyError,
     FileNotFoundError,
     NotADirectoryError,
+    NoSpaceError,  # a full disk, a quota or a file-size limit while writing
     KeyError,  # e.g. draccus' unknown `--x.type=` choice
     DraccusException,  # config-file and value parse errors
 )
