@@ -17,6 +17,17 @@ from lerobot_drail.tasks import get_task  # noqa: E402
 
 torch.set_num_threads(1)
 
+# Test files that start Ray (an embedded one, or a cluster with `ray start`) run on one worker.
+RAY_FILES = {"test_sweep.py", "test_sweep_cluster.py"}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """With pytest-xdist (`-n 2 --dist loadgroup`, as scripts/test.sh runs it) each test file runs
+    whole on one worker, so its module fixtures are built once; the Ray files share one worker."""
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group("ray" if name in RAY_FILES else name))
+
 
 @pytest.fixture(scope="session")
 def maze_task():
