@@ -1,6 +1,7 @@
 """Provenance: what a run records of its source, versions, machine and dataset, per segment."""
 
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -101,6 +102,36 @@ def test_source_revision_without_git(tmp_path, monkeypatch):
         "machines": [provenance.cpu_model()],
         "datasets": ["none"],
     }
+
+
+def test_source_revision_reads_the_checkout_without_writing_its_index(tmp_path):
+    """A run's provenance never takes `.git/index.lock`: a training run killed or out of space
+    while `git status` refreshed the index would leave the lock, and every later git command of
+    the checkout would fail."""
+
+    def git(*args: str) -> str:
+        env = {
+            "GIT_AUTHOR_NAME": "t",
+            "GIT_AUTHOR_EMAIL": "t@t",
+            "GIT_COMMITTER_NAME": "t",
+            "GIT_COMMITTER_EMAIL": "t@t",
+        }
+        return subprocess.run(
+            ["git", "-C", str(tmp_path), *args], check=True, capture_output=True, text=True, env=env
+        ).stdout
+
+    package = tmp_path / "lerobot_drail"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    git("init", "-q")
+    git("add", ".")
+    git("commit", "-q", "-m", "one")
+    index = tmp_path / ".git" / "index"
+    before = index.read_bytes(), index.stat().st_mtime_ns
+    os.utime(package / "__init__.py", ns=(1, 1))  # stale stat data: a plain `git status` rewrites the index
+    revision = provenance.source_revision(package)
+    assert revision == {"commit": git("rev-parse", "HEAD").strip(), "dirty": False}
+    assert (index.read_bytes(), index.stat().st_mtime_ns) == before
 
 
 def test_record_options_from_the_card(maze_dataset):

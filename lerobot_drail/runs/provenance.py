@@ -56,10 +56,15 @@ def machine(device: str = "cpu") -> dict[str, Any]:
 
 
 def _git(folder: Path, *args: str) -> str | None:
-    """`git -C folder args...`'s output, None where git is missing or fails."""
+    """`git -C folder args...`'s output, None where git is missing or fails. A read only: with
+    `--no-optional-locks`, `git status` does not refresh the checkout's index (which would take
+    `.git/index.lock`, and leave it behind if the run is killed or out of space meanwhile)."""
     try:
         done = subprocess.run(
-            ["git", "-C", str(folder), *args], capture_output=True, text=True, timeout=GIT_TIMEOUT_S
+            ["git", "--no-optional-locks", "-C", str(folder), *args],
+            capture_output=True,
+            text=True,
+            timeout=GIT_TIMEOUT_S,
         )
     except (OSError, subprocess.SubprocessError):
         return None
