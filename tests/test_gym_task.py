@@ -285,13 +285,14 @@ def test_drail_on_a_gym_task_beats_its_untrained_policy(tmp_path):
 
 
 def test_the_final_line_and_the_report_say_what_a_task_is_judged_by():
-    from lerobot_drail.scripts.train import final_headline
+    from lerobot_drail.runs.eval_schema import result_line
     from lerobot_drail.sweep.report import _judged_by, plot_name
 
     overall = {"pc_success": 0.0, "avg_sum_reward": 812.5, "n_episodes": 20}
-    by_return = final_headline({"overall": overall, "eval_settings": {"success_metric": False}})
+    by_return = result_line({"overall": overall, "eval_settings": {"success_metric": False}})
     assert by_return.startswith("avg return 812.500 over 20 episodes") and "success" not in by_return
-    assert final_headline({"overall": overall, "eval_settings": {"success_metric": True}}).startswith(
+    assert result_line({"overall": overall}, success_metric=False) == by_return
+    assert result_line({"overall": overall, "eval_settings": {"success_metric": True}}).startswith(
         "success 0.0%"
     )
     assert _judged_by([{"task": "maze"}, {"task": "walker"}]) == "success rate in %, the return for walker"

@@ -114,3 +114,16 @@ def headline(numbers: dict[str, Any] | None, success_metric: bool) -> str:
     if numbers is None:
         return "-"
     return f"{numbers['pc_success']:.1f}%" if success_metric else f"{numbers['avg_sum_reward']:.1f}"
+
+
+def result_line(eval_info: dict[str, Any], success_metric: bool | None = None) -> str:
+    """An evaluation in words, led by what its task is judged by (`success_metric`, by default
+    the file's `eval_settings.success_metric`): the success rate, or the return of a task
+    without a success signal."""
+    overall = eval_info["overall"]
+    episodes = f"over {overall['n_episodes']} episodes"
+    if success_metric is None:
+        success_metric = eval_info.get("eval_settings", {}).get("success_metric", True)
+    if success_metric:
+        return f"success {overall['pc_success']:.1f}% {episodes} (avg return {overall['avg_sum_reward']:.3f})"
+    return f"avg return {overall['avg_sum_reward']:.3f} {episodes} (the task is judged by its return)"

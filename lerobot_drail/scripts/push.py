@@ -87,7 +87,7 @@ def push(cfg: PushCommandConfig) -> str:
     from lerobot_drail.io.repos import local_hub_dir
     from lerobot_drail.publishing.hub import HubError, publish_checkpoint
     from lerobot_drail.runs.checkpoint import read_training_summary, recorded_task, resolve_checkpoint
-    from lerobot_drail.runs.eval_schema import headline_numbers
+    from lerobot_drail.runs.eval_schema import result_line
     from lerobot_drail.tasks import get_task
 
     if cfg.dataset is not None:
@@ -117,11 +117,11 @@ def push(cfg: PushCommandConfig) -> str:
     env_type = spec.env_type if spec else "<env type>"
     # The gym: tasks have no LeRobot env config (no `lerobot-eval --env.type=` line).
     lerobot_eval = spec is None or spec.lerobot_env
-    pc = headline_numbers(info)["pc_success"]
     where = "local hub" if cfg.hub == "local" else "Hugging Face Hub"
     lines = [
         f"published {cfg.checkpoint} as {cfg.repo_id} on the {where}: {location}",
-        f"  eval_info: {info_path}" + ("" if pc is None else f" (success rate {pc:.1f}%)"),
+        f"  eval_info: {info_path}"
+        + (f": {result_line(info, spec.success_metric if spec else None)}" if info.get("overall") else ""),
         "load it with:",
     ]
     if cfg.hub == "local":

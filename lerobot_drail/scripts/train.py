@@ -21,6 +21,7 @@ import logging
 
 from lerobot.configs import parser
 
+from lerobot_drail.runs.eval_schema import result_line
 from lerobot_drail.scripts._cli import RUN_CONFIGS, cli_entry
 from lerobot_drail.training.config import TrainConfig
 
@@ -38,19 +39,7 @@ def _train(cfg: TrainConfig) -> None:
     print(f"checkpoint:  {result.checkpoint}")
     print(f"metrics:     {result.run_dir / 'metrics.jsonl'}")
     if result.final_eval:
-        print(
-            f"final evaluation: {final_headline(result.final_eval)} -> {result.checkpoint / 'eval_info.json'}"
-        )
-
-
-def final_headline(eval_info: dict) -> str:
-    """The final evaluation in a line, led by what the task is judged by (its success rate, or
-    its return for a task without a success signal)."""
-    overall = eval_info["overall"]
-    episodes = f"over {overall['n_episodes']} episodes"
-    if eval_info.get("eval_settings", {}).get("success_metric", True):
-        return f"success {overall['pc_success']:.1f}% {episodes} (avg return {overall['avg_sum_reward']:.3f})"
-    return f"avg return {overall['avg_sum_reward']:.3f} {episodes} (the task is judged by its return)"
+        print(f"final evaluation: {result_line(result.final_eval)} -> {result.checkpoint / 'eval_info.json'}")
 
 
 main = cli_entry(_train, named_configs=RUN_CONFIGS)
