@@ -122,6 +122,26 @@ def test_scored_copy_round_trip(tmp_path, capsys, maze_dataset, trained_drail):
     assert _score(capsys, trained_drail, maze_dataset, out, "--overwrite=true")[0] == 0
 
 
+def test_a_dataset_of_one_dimensional_states_and_actions_is_scored(tmp_path, capsys):
+    """Sine's states and actions have one dimension each (LeRobot gives them as scalars per frame)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_drail.data.record import record_expert_dataset
+    from lerobot_drail.tasks import get_task
+
+    dataset = tmp_path / "sine"
+    record_expert_dataset(get_task("sine"), dataset, repo_id="test/sine", n_episodes=2, seed=0)
+    config = DrailConfig(hidden_dims=[16], device="cpu")
+    config.set_dims(1, 1)
+    reward = tmp_path / "reward_model"
+    DrailRewardModel(config).save_pretrained(reward)
+    code, stdout, err = _score(capsys, reward, dataset, tmp_path / "scored", "--n_samples=1")
+    assert code == 0, err
+    assert len(_frames(tmp_path / "scored")[0]) == len(_frames(dataset)[0])
+    column = LeRobotDataset("x", root=tmp_path / "scored").hf_dataset.with_format("numpy")[COLUMN]
+    assert np.isfinite(column).all() and len(np.unique(column)) > 1
+
+
 def test_expert_frames_score_above_random_frames(
     tmp_path, capsys, maze_dataset, random_dataset, trained_drail
 ):

@@ -105,14 +105,17 @@ def _chunks(n: int, size: int) -> Iterator[tuple[int, int]]:
 def episode_tensors(
     dataset: LeRobotDataset, episode_index: int, obs_key: str
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """One episode's observations (`obs_key`) and actions, stacked in frame order."""
+    """One episode's observations (`obs_key`) and actions, stacked in frame order, (N, ...)
+    each: LeRobot gives a feature of shape (1,) as a scalar per frame, made (N, 1) here."""
     episode = dataset.meta.episodes[episode_index]
     start, stop = int(episode["dataset_from_index"]), int(episode["dataset_to_index"])
     mapping = dataset.absolute_to_relative_idx
     items = [dataset[i if mapping is None else mapping[i]] for i in range(start, stop)]
     obs = torch.stack([item[obs_key] for item in items])
     actions = torch.stack([item[ACTION] for item in items]).to(torch.float32)
-    return obs, actions
+    return (obs.unsqueeze(-1) if obs.ndim == 1 else obs), (
+        actions.unsqueeze(-1) if actions.ndim == 1 else actions
+    )
 
 
 def make_adversarial_frame_scorer(
