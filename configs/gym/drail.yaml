@@ -19,7 +19,7 @@ reward_model:
   learning_rate: 0.001      # constant
   batch_size: 128
   normalize_reward: true    # divided by the running return std: rewards of unknown scale
-  reward_offset: 0.0
+  reward_offset: 0.0        # +20 (as Walker) for envs that end an episode when the agent fails: docs/your-own-task.md
 ppo:
   n_envs: 32
   n_steps: 128
