@@ -17,7 +17,7 @@ gets seed 1 before any gets seed 2), so a partial result is a complete lower-see
 Layout under --out (default outputs/worked_example):
     experts/<env>/                         lerobot-drail-train --config=gym/<env>/expert_ppo
     demos/<env>/                           lerobot-drail-convert --source=policy:experts/<env>
-    runs/gym:<Env id>/<method>/seed<k>/    lerobot-drail-train --config=gym/<env>/<method>
+    runs/<env>/<method>/seed<k>/           lerobot-drail-train --config=gym/<env>/<method>
     report.md, report.json, *.png          lerobot-drail-report runs --untrained=true
     normalized.md                          returns / the expert's return
 """
@@ -92,7 +92,7 @@ def plan(args: argparse.Namespace) -> None:
     for seed in args.seeds:
         for env in args.envs:
             for method in args.methods:
-                folder = out / "runs" / ENVS[env] / method / f"seed{seed}"
+                folder = out / "runs" / env / method / f"seed{seed}"  # no ':' in a path
                 extra = [f"--seed={seed}", f"--dataset.root={out / 'demos' / env}", *train_args]
                 train(f"gym/{env}/{method}", folder, extra, args.dry_run)
     run("report", [str(out / "runs"), "--untrained=true", f"--out={out / 'report'}"], args.dry_run)

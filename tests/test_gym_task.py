@@ -236,6 +236,14 @@ def test_ppo_on_a_gym_task_improves_its_return(tmp_path):
     ]
     assert after > before + 40 and after > 2 * before, (before, after)
 
+    # In a sweep-layout folder named without the `:`, the report finds the task the run recorded.
+    from lerobot_drail.sweep.report import collect_sweep
+
+    (tmp_path / "sweep" / "pendulum" / "ppo").mkdir(parents=True)
+    (tmp_path / "run").rename(tmp_path / "sweep" / "pendulum" / "ppo" / "seed1")
+    [result] = collect_sweep(tmp_path / "sweep")
+    assert (result.task, result.metric, result.final) == (cfg.task, "return", after)
+
 
 class FullSpeed:
     """GoalLine's demonstrator: the largest action, every step."""

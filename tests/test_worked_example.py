@@ -19,7 +19,7 @@ def test_the_plan_skips_what_is_done_and_resumes_what_is_not(tmp_path, capsys):
     expert.mkdir(parents=True)
     (expert / "eval_info.json").write_text(json.dumps({"overall": {"avg_sum_reward": 1.0}}))
     (tmp_path / "demos" / "hopper").mkdir(parents=True)
-    unfinished = tmp_path / "runs" / "gym:Hopper-v5" / "drail" / "seed1"
+    unfinished = tmp_path / "runs" / "hopper" / "drail" / "seed1"
     unfinished.mkdir(parents=True)
 
     worked_example.main(["--out", str(tmp_path), "--dry_run"])

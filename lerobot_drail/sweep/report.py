@@ -82,7 +82,9 @@ def _curve(metrics_path: Path, metric: str) -> list[tuple[int, float]]:
 
 
 def collect_sweep(sweep_dir: Path) -> list[RunResult]:
-    """Every run folder `<task>/<method>[/<axis>=<value>]/seed<k>` under `sweep_dir`."""
+    """Every run folder `<task>/<method>[/<axis>=<value>]/seed<k>` under `sweep_dir`. The task is
+    the one the run's last checkpoint records, else the folder's name (a `gym:<env id>` task's
+    runs may sit in a folder named without the `:`, e.g. `hopper/`)."""
     results = []
     metrics: dict[str, str] = {}
     for seed_dir in sorted(p for p in sweep_dir.glob("**/seed*") if p.is_dir()):
@@ -96,7 +98,7 @@ def collect_sweep(sweep_dir: Path) -> list[RunResult]:
             if axis_match is None:
                 continue
             axis, value = axis_match["axis"], float(axis_match["value"])
-        task, method = parts[0], parts[1]
+        task, method = _recorded_task(seed_dir) or parts[0], parts[1]
         metric = metrics.setdefault(task, task_metric(task))
         info = final_eval_info(seed_dir)
         final = None
@@ -111,6 +113,14 @@ def collect_sweep(sweep_dir: Path) -> list[RunResult]:
             )
         )
     return results
+
+
+def _recorded_task(run_dir: Path) -> str | None:
+    """The task of a run's last checkpoint (None without one)."""
+    from lerobot_drail.runs import checkpoint as ckpt
+
+    last = ckpt.last_checkpoint(run_dir)
+    return None if last is None else ckpt.recorded_task(last / ckpt.PRETRAINED_MODEL_DIR)
 
 
 def _run_provenance(run_dir: Path) -> dict[str, Any] | None:
