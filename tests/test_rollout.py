@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -19,7 +21,9 @@ from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.tasks.base import BatchedEnv, TaskEnv
 from lerobot_drail.tasks.maze import MAZE
-from lerobot_drail.training.rollout import EpisodeStats, Rollout, RolloutCollector
+from lerobot_drail.training.rollout import Rollout, RolloutCollector
+
+ROOT = Path(__file__).resolve().parents[1]
 
 ROLLOUT_FIELDS = (
     "obs",
@@ -35,48 +39,15 @@ ROLLOUT_FIELDS = (
 )
 
 
-class ReferenceCollector:
-    """The collector as it was before its numpy fast path: one torch op per step and quantity
-    (`normalizer.update`, `normalize`, `policy.sample_normalized`, torch clipping). The
-    reference that `RolloutCollector` must reproduce bit for bit."""
+def _load_benchmark():
+    """scripts/bench/rollout.py, whose `ReferenceCollector` is the reference collector."""
+    spec = importlib.util.spec_from_file_location("bench_rollout", ROOT / "scripts" / "bench" / "rollout.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
-    def __init__(self, envs: BatchedEnv, policy: PPOPolicy, n_steps: int, seed: int):
-        self.envs, self.policy = envs, policy
-        obs_space = envs.single_observation_space
-        obs_dtype = torch.uint8 if obs_space.dtype == np.uint8 else torch.float32
-        action_dim = envs.single_action_space.shape[0]
-        self.rollout = Rollout.allocate(n_steps, envs.num_envs, obs_space.shape, action_dim, obs_dtype)
-        self.action_low = torch.as_tensor(envs.single_action_space.low, dtype=torch.float32)
-        self.action_high = torch.as_tensor(envs.single_action_space.high, dtype=torch.float32)
-        self.obs = torch.from_numpy(envs.reset(seed=seed))
-        self.episodes = EpisodeStats(envs.num_envs)
 
-    @torch.no_grad()
-    def collect(self) -> Rollout:
-        ro, policy, normalizer = self.rollout, self.policy, self.policy.obs_normalizer
-        for step in range(ro.n_steps):
-            normalizer.update(self.obs)
-            obs_n = normalizer.normalize(self.obs)
-            action, log_prob, value = policy.sample_normalized(obs_n)
-            env_action = torch.maximum(torch.minimum(action, self.action_high), self.action_low)
-            result = self.envs.step(env_action.numpy())
-            finished = result.terminated | result.truncated
-            ro.obs[step] = obs_n
-            ro.actions[step] = action
-            ro.env_actions[step] = env_action
-            ro.log_probs[step] = log_prob
-            ro.values[step] = value
-            ro.env_rewards[step] = torch.from_numpy(result.reward)
-            ro.done[step] = torch.from_numpy(finished)
-            ro.bootstrap[step] = 0.0
-            if result.truncated.any():
-                idx = torch.from_numpy(np.flatnonzero(result.truncated))
-                final_obs = normalizer.normalize(torch.from_numpy(result.final_obs[idx.numpy()]))
-                ro.bootstrap[step, idx] = policy.forward_normalized(final_obs)[1]
-            self.episodes.update(result.reward, result.success, finished)
-            self.obs = torch.from_numpy(result.obs)
-        ro.last_value = policy.forward_normalized(normalizer.normalize(self.obs))[1]
-        return ro
+ReferenceCollector = _load_benchmark().ReferenceCollector
 
 
 class ScaleEnv(TaskEnv):

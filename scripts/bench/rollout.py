@@ -68,14 +68,15 @@ ABLATION_LABELS = {
 
 class ReferenceCollector:
     """The collector before its numpy fast path: torch ops for the normaliser update, the
-    normalisation, `policy.sample_normalized`, clipping and every buffer write."""
+    normalisation, `policy.sample_normalized`, clipping and every buffer write. The baseline here,
+    and the reference that `RolloutCollector` must reproduce bit for bit (tests/test_rollout.py)."""
 
     def __init__(self, envs: BatchedEnv, policy: PPOPolicy, n_steps: int, seed: int):
         self.envs, self.policy = envs, policy
+        obs_space = envs.single_observation_space
+        obs_dtype = torch.uint8 if obs_space.dtype == np.uint8 else torch.float32
         action_dim = envs.single_action_space.shape[0]
-        self.rollout = Rollout.allocate(
-            n_steps, envs.num_envs, envs.single_observation_space.shape, action_dim
-        )
+        self.rollout = Rollout.allocate(n_steps, envs.num_envs, obs_space.shape, action_dim, obs_dtype)
         self.action_low = torch.as_tensor(envs.single_action_space.low, dtype=torch.float32)
         self.action_high = torch.as_tensor(envs.single_action_space.high, dtype=torch.float32)
         self.obs = torch.from_numpy(envs.reset(seed=seed))
