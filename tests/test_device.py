@@ -15,6 +15,7 @@ import pytest
 import torch
 from factories import parse_train_config
 from safetensors.torch import load_file
+from test_train import TINY_ARGS  # a tiny DRAIL run on Maze, a checkpoint after each iteration
 
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
@@ -25,27 +26,11 @@ from lerobot_drail.training.config import TrainConfig
 from lerobot_drail.training.online import OnlineLoop, train
 from lerobot_drail.training.run import resolve_device
 
-# A tiny DRAIL run on Maze: 3 iterations of 8 envs x 32 steps, a checkpoint after each.
-TINY = {
-    "dataset.repo_id": "test/maze_expert",
-    "total_env_steps": 3 * 8 * 32,
-    "ppo.n_envs": 8,
-    "ppo.n_steps": 32,
-    "ppo.n_minibatches": 4,
-    "ppo.n_epochs": 2,
-    "reward_model.hidden_dims": "[32,32]",
-    "reward_model.batch_size": 32,
-    "save_every_env_steps": 8 * 32,
-    "eval.n_episodes": 2,
-    "eval.n_envs": 2,
-    "eval.every_env_steps": 0,
-    "progress": "false",
-}
 CUDA = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 
 
 def tiny(dataset: Path, output_dir: Path, **overrides: str) -> TrainConfig:
-    args = {**TINY, "dataset.root": str(dataset), "output_dir": str(output_dir)}
+    args = {**TINY_ARGS, "dataset.root": str(dataset), "output_dir": str(output_dir)}
     return parse_train_config("configs/maze/drail.yaml", args | overrides)
 
 
