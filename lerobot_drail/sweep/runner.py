@@ -227,10 +227,10 @@ def run_all(
     ray.cloudpickle.register_pickle_by_value(worker)
     task = ray.remote(num_cpus=cpus_per_run, max_retries=0)(worker.train_run)
     pending = list(runs)
-    in_flight: dict[ray.ObjectRef, tuple[Run, float]] = {}
+    in_flight: dict[ray.ObjectRef, tuple[Run, float, bool]] = {}
     failed: list[Run] = []
     attempts: dict[Path, int] = {}
-    durations: list[float] = []
+    durations: list[float] = []  # of the runs trained from their start: a resumed run's says little
     started = time.monotonic()
     try:
         while pending or in_flight:
@@ -246,9 +246,9 @@ def run_all(
                     cwd,
                     attempt,
                 )
-                in_flight[ref] = (run, time.monotonic())
+                in_flight[ref] = (run, time.monotonic(), state is RunState.NEW)
             ready, _ = ray.wait(list(in_flight), num_returns=1)
-            run, submitted = in_flight.pop(ready[0])
+            run, submitted, from_start = in_flight.pop(ready[0])
             try:
                 rc, seconds = ray.get(ready[0])
             except Exception as e:  # a node or worker lost, or the task raised
@@ -270,15 +270,13 @@ def run_all(
             n_done += 1
             remaining = len(pending) + len(in_flight)
             if rc == 0:
-                durations.append(seconds)
-                eta = remaining * (sum(durations) / len(durations)) / concurrency
+                if from_start and attempts[run.folder] == 1:
+                    durations.append(seconds)
                 status = f"finished {run.name}: {result_text(run)} ({duration(seconds)})"
             else:
                 failed.append(run)
-                eta = None
-                if durations:
-                    eta = remaining * (sum(durations) / len(durations)) / concurrency
                 status = f"FAILED {run.name} (exit status {rc}; log {log_path(run)})"
+            eta = remaining * (sum(durations) / len(durations)) / concurrency if durations else None
             eta_text = f", ETA {duration(eta)}" if eta is not None and remaining else ""
             elapsed = duration(time.monotonic() - started)
             echo(f"[{n_done}/{n_total}] {status}; {remaining} to go, {elapsed} elapsed{eta_text}")
