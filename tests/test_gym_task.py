@@ -294,7 +294,8 @@ def test_drail_on_a_gym_task_beats_its_untrained_policy(tmp_path):
 
 def test_the_final_line_and_the_report_say_what_a_task_is_judged_by():
     from lerobot_drail.runs.eval_schema import result_line
-    from lerobot_drail.sweep.report import _judged_by, plot_name
+    from lerobot_drail.sweep.report import _judged_by
+    from lerobot_drail.training.config import task_slug  # the report's plot names
 
     overall = {"pc_success": 0.0, "avg_sum_reward": 812.5, "n_episodes": 20}
     by_return = result_line({"overall": overall, "eval_settings": {"success_metric": False}})
@@ -305,4 +306,4 @@ def test_the_final_line_and_the_report_say_what_a_task_is_judged_by():
     )
     assert _judged_by([{"task": "maze"}, {"task": "walker"}]) == "success rate in %, the return for walker"
     assert _judged_by([{"task": "maze"}]) == "success rate in %"
-    assert plot_name("gym:Hopper-v5") == "gym_Hopper-v5"
+    assert task_slug("gym:Hopper-v5") == "gym_Hopper-v5"

@@ -22,6 +22,7 @@ from lerobot_drail.runs import provenance
 from lerobot_drail.sweep.grid import final_eval_info, format_value
 from lerobot_drail.sweep.paper import paper_result
 from lerobot_drail.sweep.stats import BOOTSTRAP, MIN_BOOTSTRAP_RUNS, iqm_interval, mean_std
+from lerobot_drail.training.config import task_slug
 
 UNTRAINED = "untrained"
 LABELS = {
@@ -333,11 +334,6 @@ def _judged_by(cells: list[dict[str, Any]]) -> str:
     return f"success rate in %, the return for {', '.join(by_return)}"
 
 
-def plot_name(task: str) -> str:
-    """`task` as a file-name part: a `gym:<env id>` task's `:` and `/` become `_`."""
-    return task.replace(":", "_").replace("/", "_")
-
-
 def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
     cells = summary["cells"]
     methods = sorted({c["method"] for c in cells}, key=_method_key)
@@ -570,12 +566,12 @@ def write_report(
     written = []
     for task in sorted({r.task for r in results}):
         if any(r.curve or r.final is not None for r in results if r.task == task):
-            path = out.with_name(f"{out.name}_curves_{plot_name(task)}.png")
+            path = out.with_name(f"{out.name}_curves_{task_slug(task)}.png")
             plot_curves(results, path, task)
             written.append(path)
         for axis in sorted({r.axis for r in results if r.task == task and r.axis is not None}):
             if any(c["task"] == task and c["axis"] == axis and c["n_finished"] for c in summary["cells"]):
-                path = out.with_name(f"{out.name}_{axis}_{plot_name(task)}.png")
+                path = out.with_name(f"{out.name}_{axis}_{task_slug(task)}.png")
                 plot_axis(summary, path, task, axis)
                 written.append(path)
     data = {"source": str(source), **summary, "runs": [asdict(r) for r in results]}
