@@ -407,19 +407,35 @@ def _column_type_problem(arrow_type: pa.DataType, dtype: str, shape: tuple[int, 
     return None
 
 
+def _parquet_file(path: Path) -> pq.ParquetFile:
+    """`path` opened (its footer read, nothing decoded); one `DatasetError` if it is not parquet."""
+    try:
+        parquet = pq.ParquetFile(path)
+        parquet.schema_arrow  # noqa: B018 (reads and checks the schema)
+    except (pa.ArrowMemoryError, MemoryError):
+        raise
+    except (pa.ArrowException, OSError, ValueError) as e:
+        raise DatasetError(f"{path} is not a readable parquet file: {one_line(e)[:200]}") from None
+    return parquet
+
+
+def _check_pages(path: Path, parquet: pq.ParquetFile, values_per_row: dict[str, int] | None = None) -> None:
+    """Every chunk and page of `parquet` inside the file's bytes (`parquet_pages`), else one
+    `DatasetError`."""
+    try:
+        check_file_pages(str(path), parquet, values_per_row)
+    except PageBoundsError as e:
+        raise DatasetError(f"refusing {path}: {e}") from None
+
+
 def _open_checked(
     path: Path, columns: list[str], features: dict, shapes: dict[str, tuple[int, ...]]
 ) -> pq.ParquetFile:
     """The data file `path`: its columns those `features` declares (but videos), the `columns`
     read with their declared dtype and shape, and all chunks and pages inside the file's bytes
     (nothing is decoded)."""
-    try:
-        parquet = pq.ParquetFile(path)
-        schema = parquet.schema_arrow
-    except (pa.ArrowMemoryError, MemoryError):
-        raise
-    except (pa.ArrowException, OSError, ValueError) as e:
-        raise DatasetError(f"{path} is not a readable parquet file: {one_line(e)[:200]}") from None
+    parquet = _parquet_file(path)
+    schema = parquet.schema_arrow
     # LeRobot reads every feature but videos from the data files, with the declared types.
     stored = [key for key, feature in features.items() if feature.get("dtype") != "video"]
     for key in [*columns, *stored]:
@@ -433,11 +449,7 @@ def _open_checked(
         problem = _column_type_problem(arrow_type, features[key]["dtype"], shapes[key])
         if problem:
             raise DatasetError(f"{path}: column {key} {problem}")
-    per_row = {key: shapes[key][0] for key in columns if _is_list(schema.field(key).type)}
-    try:
-        check_file_pages(str(path), parquet, per_row)
-    except PageBoundsError as e:
-        raise DatasetError(f"refusing {path}: {e}") from None
+    _check_pages(path, parquet, {key: shapes[key][0] for key in columns if _is_list(schema.field(key).type)})
     return parquet
 
 
@@ -456,18 +468,18 @@ def _read_checked(
         raise
     except (pa.ArrowException, OSError, ValueError) as e:
         raise DatasetError(f"{path} has unreadable data: {one_line(e)[:200]}") from None
-    for key in columns:
-        column = table.column(key).combine_chunks()
-        values = column.flatten() if _is_list(column.type) else column
+    combined = {key: table.column(key).combine_chunks() for key in columns}  # each column once
+    flat = {key: column.flatten() if _is_list(column.type) else column for key, column in combined.items()}
+    for key, column in combined.items():
         missing = (
             column.null_count
-            + (column.field("bytes") if features[key]["dtype"] == "image" else values).null_count
+            + (column.field("bytes") if features[key]["dtype"] == "image" else flat[key]).null_count
         )
         if missing:
             raise DatasetError(f"{path}: column {key} has {missing} missing values")
-    index = table.column("index").to_numpy()
-    for key in columns:
-        column = table.column(key).combine_chunks()
+    index = combined["index"].to_numpy()
+    for key, column in combined.items():
+        values = flat[key]
         if pa.types.is_list(column.type) or pa.types.is_large_list(column.type):
             lengths = pc.list_value_length(column).to_numpy(zero_copy_only=False)
             wrong = np.flatnonzero(lengths != shapes[key][0])
@@ -476,7 +488,6 @@ def _read_checked(
                     f"{path}: column {key} has a row of {int(lengths[wrong[0]])} values where meta/info.json "
                     f"declares {shapes[key][0]} (index {index[int(wrong[0])]})"
                 )
-        values = column.flatten() if _is_list(column.type) else column
         if pa.types.is_floating(values.type):
             finite = np.isfinite(values.to_numpy(zero_copy_only=False)).reshape(len(column), -1).all(axis=1)
             if not finite.all():
@@ -498,22 +509,18 @@ def _check_episodes(
         raise DatasetError(f"dataset {root} has no episodes metadata (meta/episodes/*/*.parquet)")
     tables = []
     for path in episode_files:
+        parquet = _parquet_file(path)
+        for key in EPISODE_COLUMNS:
+            field = parquet.schema_arrow.field(key) if key in parquet.schema_arrow.names else None
+            if field is None or field.type != pa.int64():
+                what = "lacks the column" if field is None else f"has {field.type} in the column"
+                raise DatasetError(f"{path} {what} {key} (expected int64)")
+        _check_pages(path, parquet)
         try:
-            parquet = pq.ParquetFile(path)
-            for key in EPISODE_COLUMNS:
-                field = parquet.schema_arrow.field(key) if key in parquet.schema_arrow.names else None
-                if field is None or field.type != pa.int64():
-                    what = "lacks the column" if field is None else f"has {field.type} in the column"
-                    raise DatasetError(f"{path} {what} {key} (expected int64)")
-            check_file_pages(str(path), parquet)
             tables.append(parquet.read(columns=list(EPISODE_COLUMNS)))
-        except PageBoundsError as e:
-            raise DatasetError(f"refusing {path}: {e}") from None
         except (pa.ArrowMemoryError, MemoryError):
             raise
         except (pa.ArrowException, OSError, ValueError) as e:
-            if isinstance(e, DatasetError):
-                raise
             raise DatasetError(f"{path} is not a readable parquet file: {one_line(e)[:200]}") from None
     table = pa.concat_tables(tables)
     columns = {key: table.column(key).to_numpy(zero_copy_only=False) for key in EPISODE_COLUMNS}
@@ -554,14 +561,7 @@ def _check_tasks(root: Path) -> None:
     path = root / "meta" / "tasks.parquet"
     if not path.is_file():
         return
-    try:
-        check_file_pages(str(path), pq.ParquetFile(path))
-    except PageBoundsError as e:
-        raise DatasetError(f"refusing {path}: {e}") from None
-    except (pa.ArrowMemoryError, MemoryError):
-        raise
-    except (pa.ArrowException, OSError, ValueError) as e:
-        raise DatasetError(f"{path} is not a readable parquet file: {one_line(e)[:200]}") from None
+    _check_pages(path, _parquet_file(path))
 
 
 def _matrix(table: pa.Table, key: str, dim: int) -> np.ndarray:
