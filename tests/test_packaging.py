@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import logging
 import os
 import shutil
 import subprocess
@@ -200,3 +201,18 @@ def test_the_wheel_works_outside_the_repository(tmp_path):
     assert "model-index" in (published / "README.md").read_text()
     assert (published / "model.safetensors").is_file()
     assert sorted(p.name for p in work.iterdir()) == []  # nothing written into the working folder
+
+
+def test_commands_drop_torchs_cuda_toolkit_notice_and_nothing_else(caplog):
+    from lerobot_drail.scripts._cli import run_cli as run_command
+
+    torch_logger = logging.getLogger("torch.utils.cpp_extension")
+
+    def command() -> None:
+        torch_logger.warning("No CUDA runtime is found, using CUDA_HOME='%s'", "/usr/local")
+        torch_logger.warning("Error checking compiler version for %s", "c++")
+
+    with caplog.at_level(logging.WARNING, logger="torch.utils.cpp_extension"):
+        run_command(command, [])
+    messages = [record.getMessage() for record in caplog.records]
+    assert messages == ["Error checking compiler version for c++"]

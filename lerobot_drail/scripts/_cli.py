@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import logging
 import signal
 import sys
 import threading
@@ -138,6 +139,21 @@ def resolve_named_config(args: Sequence[str], kind: str) -> list[str]:
     return [f"{CONFIG_PATH_FLAG}={config_path(names[0], sweeps=kind == SWEEP_CONFIGS)}", *out]
 
 
+class _NoCudaRuntimeNotice(logging.Filter):
+    """Drops torch's "No CUDA runtime is found, using CUDA_HOME=..." warning, which torch.compile
+    prints on a CPU-only machine that has a CUDA toolkit installed: the commands run on the CPU
+    unless told otherwise, and a requested GPU that is missing fails with its own error."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith("No CUDA runtime is found")
+
+
+def _quiet_cuda_notice() -> None:
+    torch_logger = logging.getLogger("torch.utils.cpp_extension")
+    if not any(isinstance(f, _NoCudaRuntimeNotice) for f in torch_logger.filters):
+        torch_logger.addFilter(_NoCudaRuntimeNotice())
+
+
 def run_cli(
     fn: Callable[..., Any],
     argv: Sequence[str] | None = None,
@@ -150,6 +166,7 @@ def run_cli(
     SIGTERM from its end on, rather than restoring their handlers (a signal between the two would
     end it without its line). With `named_configs` (`RUN_CONFIGS`, `SWEEP_CONFIGS`)
     `--config=<name>` is resolved first."""
+    _quiet_cuda_notice()
     saved_argv = sys.argv
     if argv is not None:
         program = prog or (saved_argv[0] if saved_argv else "lerobot-drail")
