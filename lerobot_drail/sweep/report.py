@@ -489,7 +489,11 @@ def plot_curves(results: list[RunResult], path: Path, task: str) -> None:
             means = [m for m, _ in stats]
             spreads = [s or 0.0 for _, s in stats]  # one seed: no band
             ax.plot(
-                steps, means, color=color, lw=2, label=f"{LABELS.get(method, method)} ({len(these)} seeds)"
+                steps,
+                means,
+                color=color,
+                lw=2,
+                label=f"{LABELS.get(method, method)} ({len(these)} seed{'s' if len(these) != 1 else ''})",
             )
             ax.fill_between(
                 steps,
