@@ -110,7 +110,7 @@ def test_publish_local_and_load_back(tmp_path):
     assert "model-index:" in text and "pc_success" in text and "42.0" in text
     result = next(r for r in card.data.eval_results if r.metric_name == "pc_success")
     assert result.metric_value == 42.0 and result.dataset_name == "lerobot_drail/Maze-v0"
-    assert "lerobot-drail-train --config_path=configs/maze/drail.yaml --seed=0" in text
+    assert "lerobot-drail-train --config=maze/drail --seed=0" in text
     assert "lerobot-drail-eval --policy.path=me/maze_drail" in text
     assert "stochastic" in text and "1000 .. 1049" in text
 
@@ -352,3 +352,31 @@ def test_push_command_bad_inputs(tmp_path, capsys):
 
     code, _, err = run_cli(push_cmd.main, [f"--checkpoint={evaluated}", "--repo_id=me/m", "--hub=hf"], capsys)
     assert code != 0 and err.count("\n") == 1 and "--hub=local" in err and "Traceback" not in err
+
+
+def test_card_gives_a_portable_training_command():
+    from lerobot_drail.publishing.model_card import portable_command
+
+    recorded = (
+        "lerobot-drail-train --config_path=/elsewhere/sweep/configs/hand_rotate/drail.yaml --compile=true "
+        "--seed=1 --output_dir=/elsewhere/sweep/outputs/run --progress=false --resume=true"
+    )
+    assert (
+        portable_command(recorded) == "lerobot-drail-train --config=hand_rotate/drail --compile=true --seed=1"
+    )
+    own = "lerobot-drail-train --config_path=/home/me/configs/my_task.yaml --seed=2 --env_options='{a: 1}'"
+    assert portable_command(own) == own  # not a packaged config: kept as typed
+
+
+def test_card_puts_the_papers_figure_beside_the_evaluation_of_the_papers_setting():
+    from lerobot_drail.publishing.model_card import render_model_card
+    from lerobot_drail.tasks import get_task
+
+    summary = {"task": "maze", "method": "drail", "policy_type": "ppo", "env_steps": 25_000_000, "seed": 1}
+    info = fake_eval_info(90.0)
+    info["eval_settings"]["options"] = get_task("maze").env_options(None)
+    paper = "The paper (DRAIL, NeurIPS 2024, its table of converged results at its budgets): drail success rate 96.83 % ± 0.49"
+    assert paper in render_model_card("me/m", summary, info)
+    info["eval_settings"]["options"] = {**info["eval_settings"]["options"], "coverage": 0.25}
+    assert "The paper" not in render_model_card("me/m", summary, info)  # not the main table's setting
+    assert "The paper" not in render_model_card("me/m", {**summary, "method": "gail_gp"}, fake_eval_info())

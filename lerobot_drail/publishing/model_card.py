@@ -6,7 +6,8 @@ to reproduce and load it."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
+import shlex
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from lerobot_drail.runs.eval_schema import headline_numbers
@@ -132,10 +133,20 @@ def render_model_card(
         ]
         if settings.get("options"):
             lines += [f"Task options: `{json.dumps(settings['options'], sort_keys=True)}`.", ""]
+        paper = paper_line(task_name, method, spec, settings.get("options"))
+        if paper:
+            lines += [paper, ""]
     lines += provenance_section(provenance)
     lines += ["## Reproduce", ""]
     if summary.get("command"):
-        lines += ["Training:", "", "```bash", str(summary["command"]), "```", ""]
+        lines += [
+            "Training (the run's command, without its output folder, resume and progress flags):",
+            "",
+            "```bash",
+            portable_command(str(summary["command"])),
+            "```",
+            "",
+        ]
     n_cmd = n_eval or 100
     seed_cmd = settings.get("seed", 1000)
     lines += [
@@ -168,6 +179,52 @@ def render_model_card(
     ]
     content = f"---\n{data.to_yaml()}\n---\n\n" + "\n".join(lines)
     return str(ModelCard(content))
+
+
+_RUN_LOCAL_FLAGS = ("--output_dir=", "--resume=", "--progress=")
+
+
+def portable_command(command: str) -> str:
+    """A run's recorded command as another installation can run it: `--config_path=` of a
+    file in some checkout's `configs/` folder that names a packaged config becomes
+    `--config=<name>`, and the flags that only make sense for that run folder are left out."""
+    from lerobot_drail.io.package_files import config_names
+
+    try:
+        words = shlex.split(command)
+    except ValueError:
+        return command
+    names = set(config_names())
+    out = []
+    for word in words:
+        if word.startswith(_RUN_LOCAL_FLAGS):
+            continue
+        if word.startswith("--config_path="):
+            parts = PurePosixPath(word.removeprefix("--config_path=")).with_suffix("").parts
+            if "configs" in parts:
+                after = parts[len(parts) - 1 - parts[::-1].index("configs") + 1 :]
+                name = "/".join(after)
+                if name in names:
+                    word = f"--config={name}"
+        out.append(word)
+    return command if out == words else shlex.join(out)
+
+
+def paper_line(task_name: str, method: str, spec: Any, options: dict[str, Any] | None) -> str | None:
+    """The paper's converged figure for this task and method, where the evaluation ran the
+    task's own setting (the one of the paper's main table); None elsewhere."""
+    from lerobot_drail.sweep.paper import paper_result
+
+    cell = paper_result(task_name, method)
+    if cell is None or spec is None or (options or {}) != spec.env_options(None):
+        return None
+    mean, std = cell
+    unit = " %" if spec.success_metric else ""
+    what = "success rate" if spec.success_metric else "return"
+    return (
+        f"The paper (DRAIL, NeurIPS 2024, its table of converged results at its budgets): "
+        f"{method} {what} {mean:g}{unit} ± {std:g} over its seeds."
+    )
 
 
 def provenance_section(provenance: dict[str, Any] | None) -> list[str]:
