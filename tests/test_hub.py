@@ -380,3 +380,14 @@ def test_card_puts_the_papers_figure_beside_the_evaluation_of_the_papers_setting
     info["eval_settings"]["options"] = {**info["eval_settings"]["options"], "coverage": 0.25}
     assert "The paper" not in render_model_card("me/m", summary, info)  # not the main table's setting
     assert "The paper" not in render_model_card("me/m", {**summary, "method": "gail_gp"}, fake_eval_info())
+
+
+def test_eval_of_a_task_judged_by_its_return_prints_no_success_rate(tmp_path, capsys):
+    run = tmp_path / "run"
+    make_run_checkpoint(run, obs_dim=10, task="gym:Reacher-v5")  # Reacher reports no success
+    code, out, err = run_cli(
+        eval_cmd.main, [f"--policy.path={run}", "--n_episodes=2", f"--output_dir={tmp_path / 'eval'}"], capsys
+    )
+    assert code == 0, err
+    assert "success rate: n/a (the task is judged by its return)" in out
+    assert "avg return:" in out

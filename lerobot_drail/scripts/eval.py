@@ -182,9 +182,10 @@ def evaluate(cfg: EvalCommandConfig) -> dict[str, Any]:
     overall = info["overall"]
     episodes = info["per_episode"]
     n_success = sum(e["success"] for e in episodes)
-    success = f"{overall['pc_success']:.1f}% ({n_success}/{overall['n_episodes']})"
-    if not task.success_metric:
-        success += " (not a success-based task: judge it by its return)"
+    if task.success_metric:
+        success = f"{overall['pc_success']:.1f}% ({n_success}/{overall['n_episodes']})"
+    else:
+        success = "n/a (the task is judged by its return)"
     lines = [
         f"success rate: {success}",
         f"avg return:   {overall['avg_sum_reward']:.3f} ({_spread([e['sum_reward'] for e in episodes])})",
