@@ -29,3 +29,5 @@ train drail_no_termination_offset0 gym/hopper/drail --env_options='{terminate_wh
 train gail_no_termination gym/hopper/gail --env_options='{terminate_when_unhealthy: false}'
 train gail_no_termination_offset0 gym/hopper/gail --env_options='{terminate_when_unhealthy: false}' \
   --reward_model.reward_offset=0
+# 5. the terminating env (as the baseline) with a smaller offset, +5
+train drail_offset5 gym/hopper/drail --reward_model.reward_offset=5
