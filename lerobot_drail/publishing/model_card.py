@@ -213,7 +213,7 @@ def portable_command(command: str) -> str:
 def paper_line(task_name: str, method: str, spec: Any, options: dict[str, Any] | None) -> str | None:
     """The paper's converged figure for this task and method, where the evaluation ran the
     task's own setting (the one of the paper's main table); None elsewhere."""
-    from lerobot_drail.sweep.paper import paper_result
+    from lerobot_drail.tasks.paper import paper_result
 
     cell = paper_result(task_name, method)
     if cell is None or spec is None or (options or {}) != spec.env_options(None):

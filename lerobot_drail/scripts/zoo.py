@@ -44,7 +44,7 @@ def result_text(model) -> str:
 
 
 def paper_text(model) -> str:
-    from lerobot_drail.sweep.paper import paper_result
+    from lerobot_drail.tasks.paper import paper_result
 
     cell = paper_result(model.task or "", model.method or "") if model.task and model.method else None
     if cell is None:

@@ -20,8 +20,8 @@ from typing import Any
 
 from lerobot_drail.runs import provenance
 from lerobot_drail.sweep.grid import final_eval_info, format_value
-from lerobot_drail.sweep.paper import paper_result
 from lerobot_drail.sweep.stats import BOOTSTRAP, MIN_BOOTSTRAP_RUNS, iqm_interval, mean_std
+from lerobot_drail.tasks.paper import paper_result
 from lerobot_drail.training.config import task_slug
 
 UNTRAINED = "untrained"
