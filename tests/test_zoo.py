@@ -127,3 +127,25 @@ def test_install_puts_the_zoo_in_the_local_hub_and_where_lerobot_loads_it_offlin
     assert (
         len(list((tmp_path / "hf_cache" / "models--lerobot_drail--maze_drail" / "snapshots").iterdir())) == 1
     )
+
+
+ZOO_SIZE_BUDGET_MB = 80
+
+
+def test_the_shipped_zoo_fits_its_size_budget():
+    """The zoo ships in the wheel, which must stay under PyPI's default 100 MB file limit.
+
+    One seed per task, weights as trained (float32): the three tasks whose diffusion reward
+    has 1024-wide layers with a learned embedding per diffusion step (FetchPush, AntReach,
+    Walker) take about 21 MB each, the others under 1 MB. A model that breaks the budget needs
+    a decision (fewer tasks, smaller storage), not a silent wheel over the limit.
+    """
+    files = [path for path in repos.ZOO_HUB_DIR.rglob("*") if path.is_file()]
+    total_mb = sum(path.stat().st_size for path in files) / 2**20
+    largest = sorted(files, key=lambda path: path.stat().st_size)[-3:]
+    assert total_mb < ZOO_SIZE_BUDGET_MB, (
+        f"the zoo is {total_mb:.1f} MB (budget {ZOO_SIZE_BUDGET_MB} MB); largest: "
+        + ", ".join(
+            f"{path.relative_to(repos.ZOO_HUB_DIR)} {path.stat().st_size / 2**20:.1f} MB" for path in largest
+        )
+    )
