@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from lerobot_drail.data.load import actions_outside_bounds, describe_names, load_expert_transitions
 from lerobot_drail.scripts import convert as convert_cmd
@@ -155,6 +156,7 @@ def test_recording_refuses_what_cannot_work(tmp_path, capsys, pendulum_policy):
         (["--task=gym:Hopper-v5"], "contradicts policy"),
         (["--action_noise=0.1"], "--action_noise apply to recording the scripted expert"),
         (["--require_success=true"], "has no success metric"),
+        (["--torch_threads=0"], "--torch_threads must be >= 1"),
     ]
     for extra, message in cases:
         code, _, err = run_cli(
@@ -166,6 +168,40 @@ def test_recording_refuses_what_cannot_work(tmp_path, capsys, pendulum_policy):
     code, _, err = run_cli(convert_cmd.main, [f"--source=policy:{tmp_path / 'missing'}"], capsys)
     assert code == 2 and "does not exist" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_the_policy_acts_on_the_requested_torch_threads(tmp_path, capsys, pendulum_policy, monkeypatch):
+    """--torch_threads (default 1) while recording; the process's own count comes back after."""
+    from lerobot_drail.runs import demonstrator
+
+    seen: list[int] = []
+    act = demonstrator.PolicyDemonstrator.act
+
+    def counting_act(self, obs):
+        seen.append(torch.get_num_threads())
+        return act(self, obs)
+
+    monkeypatch.setattr(demonstrator.PolicyDemonstrator, "act", counting_act)
+    previous = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        _record(tmp_path / "default", pendulum_policy, capsys, n_episodes=1)
+        assert set(seen) == {1} and torch.get_num_threads() == 2
+        seen.clear()
+        code, _, err = run_cli(
+            convert_cmd.main,
+            [
+                f"--source=policy:{pendulum_policy}",
+                "--n_episodes=1",
+                "--torch_threads=2",
+                f"--root={tmp_path / 'two'}",
+            ],
+            capsys,
+        )
+        assert code == 0, err
+        assert set(seen) == {2}
+    finally:
+        torch.set_num_threads(previous)
 
 
 def _record(root, policy, capsys, n_episodes: int = 4):

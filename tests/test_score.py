@@ -174,6 +174,32 @@ def test_bad_inputs_give_one_error_line_and_write_nothing(tmp_path, capsys, maze
             assert not out.exists(), name
     code, _, err = _score(capsys, trained_drail, maze_dataset, tmp_path / "o", "--column=next.reward")
     assert code == 2 and "already has a column" in err
+    code, _, err = _score(capsys, trained_drail, maze_dataset, tmp_path / "t", "--torch_threads=0")
+    assert code == 2 and "--torch_threads must be >= 1" in err and not (tmp_path / "t").exists()
+
+
+def test_scoring_runs_on_the_requested_torch_threads(
+    tmp_path, capsys, maze_dataset, trained_drail, monkeypatch
+):
+    """--torch_threads (default 1) while scoring; the process's own count comes back after."""
+    import torch
+
+    seen: list[int] = []
+    score_frames = score_cmd.score_frames
+
+    def counting(scorer, dataset):
+        seen.append(torch.get_num_threads())
+        return score_frames(scorer, dataset)
+
+    monkeypatch.setattr(score_cmd, "score_frames", counting)
+    previous = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        assert _score(capsys, trained_drail, maze_dataset, tmp_path / "one")[0] == 0
+        assert _score(capsys, trained_drail, maze_dataset, tmp_path / "two", "--torch_threads=2")[0] == 0
+        assert seen == [1, 2] and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(previous)
 
 
 def test_lerobot_finds_our_frame_scorer(trained_drail):

@@ -85,6 +85,10 @@ class ConvertConfig:
     env_options: dict[str, Any] = field(default_factory=dict)
     # Replace an existing dataset at root (only once the new one is complete).
     overwrite: bool = False
+    # torch's intra-op threads while recording (a policy source's network, batch of one). 1, as
+    # for training and evaluation: with more, each tiny op waits on threads that other processes
+    # hold (results/torch_threads/).
+    torch_threads: int = 1
     # Convert this original demonstration file (torch.save dict, see lerobot_drail.data.original),
     # or with `minari:<dataset id or folder>` a local Minari dataset (lerobot_drail.data.minari_source),
     # or with `policy:<checkpoint folder or hub repo id>` record a trained policy's episodes
@@ -134,6 +138,8 @@ def load_task(name: str, options: dict[str, Any] | None = None) -> TaskSpec:
 
 def validate(cfg: ConvertConfig, task: TaskSpec) -> None:
     """Raises ValueError for option values that cannot work; nothing is written before this."""
+    if cfg.torch_threads < 1:
+        raise ValueError(f"--torch_threads must be >= 1, got {cfg.torch_threads}")
     task.check_options(cfg.env_options)
     if cfg.is_policy_source():
         given = [f"--{k}" for k in ("coverage", "noise", "action_noise") if getattr(cfg, k) is not None]
@@ -197,6 +203,8 @@ def _check_counts(cfg: ConvertConfig) -> None:
 @parser.wrap()
 def convert(cfg: ConvertConfig) -> None:
     """Records the dataset described by `cfg` and prints a short summary."""
+    from lerobot_drail.blocks.nn import torch_threads
+
     demonstrator = None
     if cfg.is_policy_source():
         from lerobot_drail.runs.demonstrator import load_demonstrator
@@ -212,7 +220,7 @@ def convert(cfg: ConvertConfig) -> None:
     validate(cfg, task)
     repo_id, root = resolve_repo_id(cfg), resolve_root(cfg)
     # One writer per dataset root; what an interrupted conversion left next to it goes first.
-    with locks.exclusive(root, "dataset root"):
+    with locks.exclusive(root, "dataset root"), torch_threads(cfg.torch_threads):
         locks.clean_leftovers(root)
         try:
             if demonstrator is not None:

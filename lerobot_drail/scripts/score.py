@@ -25,6 +25,8 @@ the model's config).
 
 # No `from __future__ import annotations`: LeRobot's parser.wrap reads the config class from the
 # real annotation of the wrapped function's first argument.
+import contextlib
+import io
 import json
 import logging
 from dataclasses import dataclass, field
@@ -80,6 +82,9 @@ class ScoreCommandConfig:
     seed: int = 0
     # Replace an existing dataset at output_root (only once the new copy is complete).
     overwrite: bool = False
+    # torch's intra-op threads while scoring. 1, as for training: an episode's batches are small,
+    # and with more threads each op waits on threads that other processes hold (results/torch_threads/).
+    torch_threads: int = 1
     # Local hub folder used to resolve repo ids (default $LEROBOT_DRAIL_HUB or ~/.cache/lerobot_drail/hub).
     hub_dir: str | None = None
 
@@ -96,6 +101,8 @@ def validate(cfg: ScoreCommandConfig) -> None:
         raise ValueError("--output_root is required (the folder of the scored copy)")
     if cfg.batch_size < 1:
         raise ValueError(f"--batch_size must be >= 1, got {cfg.batch_size}")
+    if cfg.torch_threads < 1:
+        raise ValueError(f"--torch_threads must be >= 1, got {cfg.torch_threads}")
     if cfg.n_samples is not None and cfg.n_samples < 1:
         raise ValueError(f"--n_samples must be >= 1, got {cfg.n_samples}")
     if cfg.column is not None and (not cfg.column or "/" in cfg.column):
@@ -139,7 +146,8 @@ def load_reward_model(reward_dir: Path, device: str) -> Any:
 
     config = RewardModelConfig.from_pretrained(reward_dir)
     config.device = device
-    model = make_reward_model(config)
+    with contextlib.redirect_stdout(io.StringIO()):  # LeRobot's loader prints "Loading weights ..."
+        model = make_reward_model(config)
     if not isinstance(model, AdversarialRewardModel):
         raise ValueError(f"{reward_dir} is a {config.type!r} reward model, not one of lerobot_drail's")
     return model.eval()
@@ -257,6 +265,7 @@ def card_section(
 def score(cfg: ScoreCommandConfig) -> None:
     """Scores the dataset of `cfg` and writes the scored copy."""
     import lerobot_drail  # noqa: F401  (registers the reward model types)
+    from lerobot_drail.blocks.nn import torch_threads
     from lerobot_drail.data.writer import check_destination
     from lerobot_drail.rewards.scoring import make_adversarial_frame_scorer
 
@@ -275,7 +284,8 @@ def score(cfg: ScoreCommandConfig) -> None:
     scorer = make_adversarial_frame_scorer(
         model, batch_size=cfg.batch_size, n_samples=cfg.n_samples, seed=cfg.seed
     )
-    scores = score_frames(scorer, dataset)
+    with torch_threads(cfg.torch_threads):
+        scores = score_frames(scorer, dataset)
     repo_id = cfg.output_repo_id or f"{dataset.repo_id}_scored"
     section = card_section(column, model, reward_dir, scorer, scores, f"{dataset.repo_id} ({source_root})")
     write_scored_copy(dataset, scores, column, output_root, repo_id, section, cfg.overwrite)
