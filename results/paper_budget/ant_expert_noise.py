@@ -1,0 +1,35 @@
+"""The shipped AntReach expert's success at reset-noise levels: 30 episodes each (reset seeds
+5000 to 5029, the expert's evaluation seeds), the full 50 steps, acting as it records
+(through the ant's symmetries, its mean action). Also the lowest torso up-axis z of each
+episode (1 upright, -1 upside down), percentiles 10 and 50.
+
+python results/paper_budget/ant_expert_noise.py 0 0.005 0.01 0.03
+"""
+
+import sys
+
+import numpy as np
+
+from lerobot_drail.tasks import get_task
+
+task = get_task("ant_reach", {})
+for noise in map(float, sys.argv[1:]):
+    env = task.make_env(noise=noise, end_on_success=False)
+    expert = task.make_expert()
+    successes, lowest_up = [], []
+    for seed in range(5000, 5030):
+        obs, _ = env.reset(seed=seed)
+        expert.reset(env, obs)
+        found, up = False, 1.0
+        for _ in range(50):
+            obs, _, terminated, truncated, info = env.step(expert.act(obs))
+            found = found or bool(info.get("is_success"))
+            up = min(up, env.torso_up_z())
+            if terminated or truncated:
+                break
+        successes.append(found)
+        lowest_up.append(up)
+    print(
+        f"noise {noise}: expert success {np.mean(successes):.0%} of {len(successes)}; "
+        f"lowest torso up-z p10/p50 {np.percentile(lowest_up, [10, 50]).round(2).tolist()}"
+    )
