@@ -4,18 +4,25 @@
 episode (1 upright, -1 upside down), percentiles 10 and 50.
 
 python results/paper_budget/ant_expert_noise.py 0 0.005 0.01 0.03
+python results/paper_budget/ant_expert_noise.py --expert <run>/checkpoints/<step>/pretrained_model 0.03
+
+`--expert` is another PPO policy folder acting the same way (through the symmetries).
 """
 
-import sys
+import argparse
 
 import numpy as np
 
 from lerobot_drail.tasks import get_task
 
+parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser.add_argument("noise", type=float, nargs="+")
+parser.add_argument("--expert", default=None, help="a PPO policy folder (default: the shipped expert)")
+args = parser.parse_args()
 task = get_task("ant_reach", {})
-for noise in map(float, sys.argv[1:]):
+for noise in args.noise:
     env = task.make_env(noise=noise, end_on_success=False)
-    expert = task.make_expert()
+    expert = task.make_expert(path=args.expert)
     successes, lowest_up = [], []
     for seed in range(5000, 5030):
         obs, _ = env.reset(seed=seed)
