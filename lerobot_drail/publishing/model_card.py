@@ -173,6 +173,7 @@ def render_model_card(
         "",
         "```python",
         "from lerobot_drail.runs.checkpoint import load_policy",
+        "",
         f'policy, preprocessor, postprocessor, _ = load_policy("{load_ref}")',
         "```",
         "",
