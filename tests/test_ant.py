@@ -107,6 +107,24 @@ def test_noise_levels():
             AntReachEnv(noise=bad)
 
 
+def test_goal_angles_narrow_the_goal_draw():
+    # The default is the paper's half circle, drawn exactly as without the option.
+    paper, explicit = AntReachEnv(noise=0.03), AntReachEnv(noise=0.03, goal_angles=(0, 180))
+    for seed in range(5):
+        assert np.array_equal(paper.reset(seed=seed)[0], explicit.reset(seed=seed)[0])
+        assert np.array_equal(paper.goal, explicit.goal)
+    sector = AntReachEnv(noise=0.03, goal_angles=[135, 180])
+    angles = []
+    for seed in range(50):
+        sector.reset(seed=seed)
+        assert np.hypot(*sector.goal) == pytest.approx(5.0)
+        angles.append(np.degrees(np.arctan2(sector.goal[1], sector.goal[0])))
+    assert min(angles) >= 135 and max(angles) <= 180 and max(angles) - min(angles) > 35
+    for bad in ([10], [100, 90], [-5, 90], [0, 190], "wide"):
+        with pytest.raises(ValueError, match="goal_angles must"):
+            AntReachEnv(goal_angles=bad)
+
+
 def test_success_is_sticky_and_the_episode_runs_its_horizon():
     # The authors' AntGoal: success (within 0.5 m at any step) never ends the episode.
     env = AntReachEnv()

@@ -38,6 +38,9 @@ bonus on the step that first reaches the goal. Option `flip_termination` (off by
 once the torso is upside down (the z component of its up axis below 0), and option
 `flip_penalty` (0 by default; needs `flip_termination`) subtracts a fixed amount on that step,
 for training an expert that walks rather than tumbles; neither is part of the paper's protocol.
+Option `goal_angles` ([0, 180] degrees by default, the paper's half circle) draws the goal
+angle from a narrower range instead, for training the expert on the sector it acts in through
+the ant's symmetries (`ant_symmetry.element_for_goal`); the default draws exactly as before.
 """
 
 from __future__ import annotations
@@ -69,6 +72,7 @@ GOAL_RADIUS = 5.0
 SUCCESS_DISTANCE = 0.5
 NOISE_LEVELS = (0.0, 0.01, 0.03, 0.05)
 CTRL_COST = 0.05
+GOAL_ANGLES_DEG = (0.0, 180.0)  # the paper's goals: the upper half circle
 SUCCESS_BONUS = 10.0
 RESET_VELOCITY_NOISE = 0.005  # the authors' reset: qvel ~ U(-0.005, 0.005)
 # A top-down-ish view of the half circle (the goal is drawn as a sphere of the success radius).
@@ -91,6 +95,19 @@ def check_noise(noise: float) -> float:
     return noise
 
 
+def check_goal_angles(goal_angles: tuple[float, float]) -> tuple[float, float]:
+    """The goal-angle range (degrees) as two floats; ValueError unless 0 <= low < high <= 180."""
+    try:
+        low, high = (float(a) for a in goal_angles)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"goal_angles must be two numbers [low, high] in degrees, got {goal_angles!r}"
+        ) from None
+    if not (0.0 <= low < high <= 180.0):
+        raise ValueError(f"goal_angles must satisfy 0 <= low < high <= 180 (degrees), got {goal_angles!r}")
+    return low, high
+
+
 class AntReachEnv(TaskEnv):
     """AntReach on gymnasium's `Ant-v5` simulation with the paper's protocol (see the module)."""
 
@@ -101,9 +118,11 @@ class AntReachEnv(TaskEnv):
         flip_termination: bool = False,
         flip_penalty: float = 0.0,
         end_on_success: bool = False,
+        goal_angles: tuple[float, float] = GOAL_ANGLES_DEG,
         render_mode: str | None = None,
     ):
         self.noise = check_noise(noise)
+        self.goal_angles = check_goal_angles(goal_angles)
         self.end_on_success = bool(end_on_success)
         self.found_goal = False  # sticky: the goal was reached at some step of this episode
         self.flip_termination = bool(flip_termination)
@@ -132,6 +151,7 @@ class AntReachEnv(TaskEnv):
         self.dt = self.ant.dt
         self.init_qpos = self.model.numeric("init_qpos").data.copy()
         self.goal = np.array([0.0, GOAL_RADIUS])
+        self._goal_angles_rad = tuple(float(np.radians(a)) for a in self.goal_angles)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(len(ACTION_NAMES),), dtype=np.float32)
         self.metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / self.dt)}
@@ -161,7 +181,7 @@ class AntReachEnv(TaskEnv):
         # The authors' order of draws: velocities, then positions, then the goal.
         qvel = self.np_random.uniform(-RESET_VELOCITY_NOISE, RESET_VELOCITY_NOISE, self.model.nv)
         qpos = self.init_qpos + self.np_random.uniform(-self.noise, self.noise, self.model.nq)
-        angle = self.np_random.uniform(0.0, np.pi)
+        angle = self.np_random.uniform(*self._goal_angles_rad)
         self.goal = GOAL_RADIUS * np.array([np.cos(angle), np.sin(angle)])
         self.found_goal = False
         self.ant.set_state(qpos, qvel)
