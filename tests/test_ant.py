@@ -40,6 +40,7 @@ def test_registry():
         "flip_termination": False,
         "flip_penalty": 0.0,
         "end_on_success": False,
+        "goal_angles": [0.0, 180.0],
     }
     assert len(set(TASK.obs_names)) == TASK.obs_dim and TASK.obs_names[-2:] == ("goal_rel_x", "goal_rel_y")
     env = TASK.make_env(**TASK.train_options)

@@ -349,6 +349,7 @@ ANT_REACH = register_task(
             "flip_termination": False,
             "flip_penalty": 0.0,
             "end_on_success": False,
+            "goal_angles": list(GOAL_ANGLES_DEG),
         },
         default_transitions=10000,
         dataset_card="ant_reach.md",
