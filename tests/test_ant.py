@@ -41,6 +41,7 @@ def test_registry():
         "flip_penalty": 0.0,
         "end_on_success": False,
         "goal_angles": [0.0, 180.0],
+        "noise_range": None,
     }
     assert len(set(TASK.obs_names)) == TASK.obs_dim and TASK.obs_names[-2:] == ("goal_rel_x", "goal_rel_y")
     env = TASK.make_env(**TASK.train_options)
@@ -124,6 +125,25 @@ def test_goal_angles_narrow_the_goal_draw():
     for bad in ([10], [100, 90], [-5, 90], [0, 190], "wide"):
         with pytest.raises(ValueError, match="goal_angles must"):
             AntReachEnv(goal_angles=bad)
+
+
+def test_noise_range_draws_a_level_per_episode():
+    env = AntReachEnv(noise=0.03, noise_range=[0.0, 0.03])
+    init = env.model.numeric("init_qpos").data
+    levels, largest = [], []
+    for seed in range(40):
+        env.reset(seed=seed)
+        levels.append(env.noise)
+        largest.append(np.abs(env.data.qpos - init).max())
+    levels, largest = np.array(levels), np.array(largest)
+    assert levels.min() >= 0.0 and levels.max() <= 0.03 and levels.std() > 0.005
+    assert np.all(largest <= levels) and np.corrcoef(levels, largest)[0, 1] > 0.9
+    fixed = AntReachEnv(noise=0.01, noise_range=[0.01, 0.01])
+    fixed.reset(seed=0)
+    assert fixed.noise == 0.01
+    for bad in ([0.03, 0.0], [0.01], [-0.01, 0.02], None.__class__):
+        with pytest.raises(ValueError, match="noise_range must"):
+            AntReachEnv(noise_range=bad)
 
 
 def test_success_is_sticky_and_the_episode_runs_its_horizon():

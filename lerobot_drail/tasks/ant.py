@@ -41,6 +41,8 @@ for training an expert that walks rather than tumbles; neither is part of the pa
 Option `goal_angles` ([0, 180] degrees by default, the paper's half circle) draws the goal
 angle from a narrower range instead, for training the expert on the sector it acts in through
 the ant's symmetries (`ant_symmetry.element_for_goal`); the default draws exactly as before.
+Option `noise_range` ([low, high], off by default) replaces `noise` by a level drawn from
+U(low, high) at each reset, for training an expert that copes with every level up to high.
 """
 
 from __future__ import annotations
@@ -95,6 +97,17 @@ def check_noise(noise: float) -> float:
     return noise
 
 
+def check_noise_range(noise_range: tuple[float, float]) -> tuple[float, float]:
+    """The noise range as two floats; ValueError unless 0 <= low <= high, both finite."""
+    try:
+        low, high = (check_noise(level) for level in noise_range)
+    except (TypeError, ValueError):
+        raise ValueError(f"noise_range must be two noise levels [low, high], got {noise_range!r}") from None
+    if low > high:
+        raise ValueError(f"noise_range must satisfy low <= high, got {noise_range!r}")
+    return low, high
+
+
 def check_goal_angles(goal_angles: tuple[float, float]) -> tuple[float, float]:
     """The goal-angle range (degrees) as two floats; ValueError unless 0 <= low < high <= 180."""
     try:
@@ -119,9 +132,11 @@ class AntReachEnv(TaskEnv):
         flip_penalty: float = 0.0,
         end_on_success: bool = False,
         goal_angles: tuple[float, float] = GOAL_ANGLES_DEG,
+        noise_range: tuple[float, float] | None = None,
         render_mode: str | None = None,
     ):
         self.noise = check_noise(noise)
+        self.noise_range = None if noise_range is None else check_noise_range(noise_range)
         self.goal_angles = check_goal_angles(goal_angles)
         self.end_on_success = bool(end_on_success)
         self.found_goal = False  # sticky: the goal was reached at some step of this episode
@@ -178,6 +193,8 @@ class AntReachEnv(TaskEnv):
 
     def _reset_sim(self, options: dict[str, Any] | None) -> np.ndarray:
         mujoco.mj_resetData(self.model, self.data)
+        if self.noise_range is not None:
+            self.noise = float(self.np_random.uniform(*self.noise_range))
         # The authors' order of draws: velocities, then positions, then the goal.
         qvel = self.np_random.uniform(-RESET_VELOCITY_NOISE, RESET_VELOCITY_NOISE, self.model.nv)
         qpos = self.init_qpos + self.np_random.uniform(-self.noise, self.noise, self.model.nq)
@@ -350,6 +367,7 @@ ANT_REACH = register_task(
             "flip_penalty": 0.0,
             "end_on_success": False,
             "goal_angles": list(GOAL_ANGLES_DEG),
+            "noise_range": None,
         },
         default_transitions=10000,
         dataset_card="ant_reach.md",
