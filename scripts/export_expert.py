@@ -85,15 +85,35 @@ def _run_checkpoint(source: Path) -> Path:
     return checkpoint
 
 
+def shipped_expert_stages(folder: Path) -> list[dict]:
+    """The stages of a shipped expert (`lerobot_drail/experts/<task>/`, started from with
+    `--init_from`), from its `expert_info.json`: commands, checkpoints, env steps and wall
+    times, without metrics records (its runs' folders are not kept)."""
+    info = json.loads((folder / "expert_info.json").read_text())
+    earlier = info.get("init_chain", [])
+    # expert_info's env steps and wall time count the whole chain: its own stage is the rest.
+    own = {
+        "run": info["run"],
+        "checkpoint": info["checkpoint"],
+        "command": info["train_command"],
+        **{key: info[key] - sum(stage[key] for stage in earlier) for key in ("env_steps", "wall_time_s")},
+    }
+    return [{**stage, "metrics": []} for stage in [*earlier, own]]
+
+
 def training_stages(checkpoint: Path) -> list[dict]:
     """The runs that trained `checkpoint`, first run first: for each, its command, the
     checkpoint it ended at, its env steps and wall time, and its metrics records, with env
-    steps and wall time offset by the stages before it."""
+    steps and wall time offset by the stages before it. A run started from a shipped expert
+    continues that expert's stages (`shipped_expert_stages`)."""
     summary = json.loads((checkpoint / "pretrained_model" / "training_summary.json").read_text())
     train_config = _read_train_config(checkpoint / "pretrained_model" / "train_config.json")
     stages = []
-    if train_config.get("init_from"):
-        stages = training_stages(_run_checkpoint(Path(train_config["init_from"]).resolve()))
+    init_from = train_config.get("init_from")
+    if init_from and (Path(init_from) / "expert_info.json").is_file():
+        stages = shipped_expert_stages(Path(init_from))
+    elif init_from:
+        stages = training_stages(_run_checkpoint(Path(init_from).resolve()))
     steps0 = sum(stage["env_steps"] for stage in stages)
     wall0 = sum(stage["wall_time_s"] for stage in stages)
     run = checkpoint.parent.parent

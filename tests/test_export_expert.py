@@ -1,0 +1,60 @@
+"""`scripts/export_expert.py`: the training stages behind an expert, through `--init_from` runs
+and through a shipped expert that a run started from."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "export_expert.py"
+
+
+def export_script():
+    spec = importlib.util.spec_from_file_location("export_expert", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def fake_run(run: Path, steps: int, wall: float, init_from: Path | None) -> Path:
+    """A run folder with one checkpoint at `steps` and a metrics record every 1000 env steps."""
+    model = run / "checkpoints" / f"{steps:09d}" / "pretrained_model"
+    model.mkdir(parents=True)
+    config = {"output_dir": str(run), "init_from": None if init_from is None else str(init_from)}
+    (model / "train_config.json").write_text(json.dumps(config))
+    summary = {"env_steps": steps, "wall_time_s": wall, "command": f"train {run.name}"}
+    (model / "training_summary.json").write_text(json.dumps(summary))
+    records = [{"env_steps": s, "wall_time_s": s / 100} for s in range(1000, steps + 2000, 1000)]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    return model.parent
+
+
+def test_stages_continue_through_a_shipped_expert(tmp_path):
+    shipped = tmp_path / "experts" / "ant_reach"
+    shipped.mkdir(parents=True)
+    earlier = [
+        {"run": "a", "checkpoint": "000005000", "command": "train a", "env_steps": 5000, "wall_time_s": 50.0}
+    ]
+    info = {
+        "run": "b",
+        "checkpoint": "000002000",
+        "train_command": "train b",
+        "env_steps": 7000,  # the whole chain: 5000 of stage a, 2000 of its own
+        "wall_time_s": 80.0,
+        "init_chain": earlier,
+    }
+    (shipped / "expert_info.json").write_text(json.dumps(info))
+    first = fake_run(tmp_path / "c", 3000, 30.0, init_from=shipped)
+    second = fake_run(tmp_path / "d", 2000, 20.0, init_from=first / "pretrained_model")
+
+    stages = export_script().training_stages(second)
+
+    assert [stage["run"] for stage in stages] == ["a", "b", str(tmp_path / "c"), str(tmp_path / "d")]
+    assert [stage["env_steps"] for stage in stages] == [5000, 2000, 3000, 2000]
+    assert [stage["wall_time_s"] for stage in stages] == [50.0, 30.0, 30.0, 20.0]
+    assert stages[1]["command"] == "train b" and stages[0]["metrics"] == stages[1]["metrics"] == []
+    # Each run's records up to its checkpoint, counted from the start of the first stage.
+    assert [r["env_steps"] for r in stages[2]["metrics"]] == [8000, 9000, 10000]
+    assert [r["env_steps"] for r in stages[3]["metrics"]] == [11000, 12000]
+    assert stages[3]["metrics"][0]["wall_time_s"] == 10.0 + 50.0 + 30.0 + 30.0
