@@ -12,13 +12,11 @@ grids:
   - tasks: [hand_rotate, fetch_push]
     methods: [drail, diffail, bc]
     seeds: [1]
-  # AntReach waits for an expert that succeeds at the training noise (0.03): the shipped one
-  # succeeds in 97 % of episodes at noise 0, 17 % at 0.005 and 0 % at 0.03, so every learner
-  # trained at 0.03 on its demonstrations stays near 0 (results/paper_budget/README.md).
-  # Its runs so far stay in outputs/sweeps/paper_budget/ant_reach/ (DRAIL 3.84M, WAIL 4.32M, BC).
-  # - tasks: [ant_reach]
-  #   methods: [drail, wail, bc]
-  #   seeds: [1]
+  # AntReach on the expert shipped on 2026-12-24 (67 % at the training noise 0.03; the one
+  # before had 0 % there, and its runs were stopped: results/paper_budget/README.md).
+  - tasks: [ant_reach]
+    methods: [drail, wail, bc]
+    seeds: [1]
   - tasks: [fetch_pick, walker]
     methods: [drail, diffail, bc]
     seeds: [1]
