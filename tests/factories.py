@@ -1,7 +1,9 @@
 """Small builders shared by the tests."""
 
+import importlib.util
 import json
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -14,6 +16,20 @@ from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 from lerobot_drail.runs.checkpoint import save_policy
 from lerobot_drail.training.config import TrainConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(relative_path: str):
+    """A script of the repository (`scripts/...py`) imported as a module, once per session;
+    it stays in `sys.modules` under its file name (dataclasses look their module up there)."""
+    name = Path(relative_path).stem
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / relative_path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
 
 
 def random_ppo(stochastic: bool = False, seed: int = 0, obs_dim: int = 6) -> PPOPolicy:

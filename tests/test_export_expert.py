@@ -3,18 +3,10 @@ and through a shipped expert that a run started from."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "export_expert.py"
-
-
-def export_script():
-    spec = importlib.util.spec_from_file_location("export_expert", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from factories import load_script
 
 
 def fake_run(run: Path, steps: int, wall: float, init_from: Path | None) -> Path:
@@ -48,7 +40,7 @@ def test_stages_continue_through_a_shipped_expert(tmp_path):
     first = fake_run(tmp_path / "c", 3000, 30.0, init_from=shipped)
     second = fake_run(tmp_path / "d", 2000, 20.0, init_from=first / "pretrained_model")
 
-    stages = export_script().training_stages(second)
+    stages = load_script("scripts/export_expert.py").training_stages(second)
 
     assert [stage["run"] for stage in stages] == ["a", "b", str(tmp_path / "c"), str(tmp_path / "d")]
     assert [stage["env_steps"] for stage in stages] == [5000, 2000, 3000, 2000]

@@ -3,24 +3,18 @@ unfinished run, the records of a finished one) and put back so the sweep resumes
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 from pathlib import Path
 
-from factories import make_run_checkpoint
+from factories import load_script, make_run_checkpoint
 
 from lerobot_drail.runs.checkpoint import last_checkpoint
 from lerobot_drail.sweep.grid import RunState, run_state
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "sweep_state.py"
-
 
 def sweep_state():
-    spec = importlib.util.spec_from_file_location("sweep_state", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("scripts/sweep_state.py")
 
 
 def two_checkpoint_run(run: Path, finished: bool) -> None:

@@ -97,25 +97,26 @@ def check_noise(noise: float) -> float:
     return noise
 
 
+def _pair(value: tuple[float, float], name: str, what: str) -> tuple[float, float]:
+    """`value` as two floats; ValueError naming option `name` otherwise."""
+    try:
+        low, high = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be two {what} [low, high], got {value!r}") from None
+    return low, high
+
+
 def check_noise_range(noise_range: tuple[float, float]) -> tuple[float, float]:
     """The noise range as two floats; ValueError unless 0 <= low <= high, both finite."""
-    try:
-        low, high = (check_noise(level) for level in noise_range)
-    except (TypeError, ValueError):
-        raise ValueError(f"noise_range must be two noise levels [low, high], got {noise_range!r}") from None
-    if low > high:
-        raise ValueError(f"noise_range must satisfy low <= high, got {noise_range!r}")
+    low, high = _pair(noise_range, "noise_range", "noise levels")
+    if not (np.isfinite(high) and 0.0 <= low <= high):
+        raise ValueError(f"noise_range must satisfy 0 <= low <= high, both finite, got {noise_range!r}")
     return low, high
 
 
 def check_goal_angles(goal_angles: tuple[float, float]) -> tuple[float, float]:
     """The goal-angle range (degrees) as two floats; ValueError unless 0 <= low < high <= 180."""
-    try:
-        low, high = (float(a) for a in goal_angles)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"goal_angles must be two numbers [low, high] in degrees, got {goal_angles!r}"
-        ) from None
+    low, high = _pair(goal_angles, "goal_angles", "numbers in degrees")
     if not (0.0 <= low < high <= 180.0):
         raise ValueError(f"goal_angles must satisfy 0 <= low < high <= 180 (degrees), got {goal_angles!r}")
     return low, high
