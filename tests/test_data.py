@@ -761,14 +761,25 @@ def test_tampered_dataset_stops_train_and_conversion_before_anything_is_written(
 
 def _with_page_field(path: Path, column: str, field: tuple, value: int) -> None:
     """Set `field` of the first data page header of `column` in the parquet file `path` to
-    `value`, the header kept at its length (scripts/bench/fuzz_inputs.py's forger)."""
+    `value`, the header kept at its length (scripts/bench/fuzz_inputs.py's forger). A `field`
+    starting with `DATA_HEADER` addresses the page's own data-page header, version 1 or 2 (pyarrow
+    27 writes version 2 by default), so `(DATA_HEADER, 1)` is its value count."""
     from test_convert_original import _fuzz_inputs
 
+    from lerobot_drail.data import parquet_pages as pp
+
     fuzz, data = _fuzz_inputs(), path.read_bytes()
-    page = next(p for c, p in fuzz.page_headers(data) if c.split(".")[0] == column and p.page_type == 0)
+    data_pages = (pp.DATA_PAGE, pp.DATA_PAGE_V2)
+    page = next(p for c, p in fuzz.page_headers(data) if c.split(".")[0] == column and p.page_type in data_pages)
+    if field[0] == DATA_HEADER:
+        header = pp.DATA_PAGE_HEADER if page.page_type == pp.DATA_PAGE else pp.DATA_PAGE_HEADER_V2
+        field = (header, *field[1:])
     fields = {**page.fields}
     fuzz._set(fields, field, value)
     path.write_bytes(fuzz.replace_page_header(data, page, fields))
+
+
+DATA_HEADER = "data page header"
 
 
 def _with_chunk_field(path: Path, column: str, field: int, value: int) -> None:
@@ -788,10 +799,10 @@ HOSTILE_PAGES = {
     # name: (edit of the data file, phrases of the error)
     "a page decompressing to 1 GiB": (
         lambda path: _with_page_field(path, "action", (2,), 1 << 30),
-        ["column action (row group 0) has pages declaring 10737418", "more than its 10 values in 104 bytes"],
+        ["column action (row group 0) has pages declaring 10737418", "more than its 10 values in ", " bytes can take"],
     ),
     "a page of 2^30 values": (
-        lambda path: _with_page_field(path, "action", (5, 1), 1 << 30),
+        lambda path: _with_page_field(path, "action", (DATA_HEADER, 1), 1 << 30),
         ["column action (row group 0) has pages holding 1073741824 values but declares 10"],
     ),
     "a page past its chunk": (
