@@ -770,7 +770,9 @@ def _with_page_field(path: Path, column: str, field: tuple, value: int) -> None:
 
     fuzz, data = _fuzz_inputs(), path.read_bytes()
     data_pages = (pp.DATA_PAGE, pp.DATA_PAGE_V2)
-    page = next(p for c, p in fuzz.page_headers(data) if c.split(".")[0] == column and p.page_type in data_pages)
+    page = next(
+        p for c, p in fuzz.page_headers(data) if c.split(".")[0] == column and p.page_type in data_pages
+    )
     if field[0] == DATA_HEADER:
         header = pp.DATA_PAGE_HEADER if page.page_type == pp.DATA_PAGE else pp.DATA_PAGE_HEADER_V2
         field = (header, *field[1:])
@@ -799,7 +801,11 @@ HOSTILE_PAGES = {
     # name: (edit of the data file, phrases of the error)
     "a page decompressing to 1 GiB": (
         lambda path: _with_page_field(path, "action", (2,), 1 << 30),
-        ["column action (row group 0) has pages declaring 10737418", "more than its 10 values in ", " bytes can take"],
+        [
+            "column action (row group 0) has pages declaring 10737418",
+            "more than its 10 values in ",
+            " bytes can take",
+        ],
     ),
     "a page of 2^30 values": (
         lambda path: _with_page_field(path, "action", (DATA_HEADER, 1), 1 << 30),
