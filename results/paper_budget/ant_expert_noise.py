@@ -1,5 +1,5 @@
 """The shipped AntReach expert's success at reset-noise levels: 30 episodes each (reset seeds
-5000 to 5029, the expert's evaluation seeds), the full 50 steps, acting as it records
+5000 to 5029, the expert's evaluation seeds; `--episodes` for more), the full 50 steps, acting as it records
 (through the ant's symmetries, its mean action). Also the lowest torso up-axis z of each
 episode (1 upright, -1 upside down), percentiles 10 and 50.
 
@@ -18,13 +18,14 @@ from lerobot_drail.tasks import get_task
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("noise", type=float, nargs="+")
 parser.add_argument("--expert", default=None, help="a PPO policy folder (default: the shipped expert)")
+parser.add_argument("--episodes", type=int, default=30, help="episodes per level, reset seeds from 5000")
 args = parser.parse_args()
 task = get_task("ant_reach", {})
 for noise in args.noise:
     env = task.make_env(noise=noise, end_on_success=False)
     expert = task.make_expert(path=args.expert)
     successes, lowest_up = [], []
-    for seed in range(5000, 5030):
+    for seed in range(5000, 5000 + args.episodes):
         obs, _ = env.reset(seed=seed)
         expert.reset(env, obs)
         found, up = False, 1.0
