@@ -85,10 +85,12 @@ def _run_checkpoint(source: Path) -> Path:
     return checkpoint
 
 
-def shipped_expert_stages(folder: Path) -> list[dict]:
+def shipped_expert_stages(folder: Path, started: Path | None = None) -> list[dict]:
     """The stages of a shipped expert (`lerobot_drail/experts/<task>/`, started from with
     `--init_from`), from its `expert_info.json`: commands, checkpoints, env steps and wall
-    times, without metrics records (its runs' folders are not kept)."""
+    times, without metrics records (its runs' folders are not kept). `started` is the checkpoint
+    of the run that started from the folder: where the folder was shipped over since, by an
+    expert whose stages hold that checkpoint, the run started from the stages before it."""
     info = json.loads((folder / "expert_info.json").read_text())
     earlier = info.get("init_chain", [])
     # expert_info's env steps and wall time count the whole chain: its own stage is the rest.
@@ -98,7 +100,15 @@ def shipped_expert_stages(folder: Path) -> list[dict]:
         "command": info["train_command"],
         **{key: info[key] - sum(stage[key] for stage in earlier) for key in ("env_steps", "wall_time_s")},
     }
-    return [{**stage, "metrics": []} for stage in [*earlier, own]]
+    stages = [{**stage, "metrics": []} for stage in [*earlier, own]]
+    if started is not None:
+        for i, stage in enumerate(stages):
+            if (
+                Path(stage["run"]).resolve() == started.parent.parent.resolve()
+                and stage["checkpoint"] == started.name
+            ):
+                return stages[:i]
+    return stages
 
 
 def training_stages(checkpoint: Path) -> list[dict]:
@@ -111,7 +121,7 @@ def training_stages(checkpoint: Path) -> list[dict]:
     stages = []
     init_from = train_config.get("init_from")
     if init_from and (Path(init_from) / "expert_info.json").is_file():
-        stages = shipped_expert_stages(Path(init_from))
+        stages = shipped_expert_stages(Path(init_from), started=checkpoint)
     elif init_from:
         stages = training_stages(_run_checkpoint(Path(init_from).resolve()))
     steps0 = sum(stage["env_steps"] for stage in stages)

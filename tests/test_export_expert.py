@@ -50,3 +50,38 @@ def test_stages_continue_through_a_shipped_expert(tmp_path):
     assert [r["env_steps"] for r in stages[2]["metrics"]] == [8000, 9000, 10000]
     assert [r["env_steps"] for r in stages[3]["metrics"]] == [11000, 12000]
     assert stages[3]["metrics"][0]["wall_time_s"] == 10.0 + 50.0 + 30.0 + 30.0
+
+
+def test_a_shipped_expert_shipped_over_since_gives_the_stages_it_had(tmp_path):
+    # Run c started from the shipped expert b, run d from c, and d was shipped over b: a run
+    # continuing d walks back through c to the folder, which now holds d's stages [a, b, c, d].
+    shipped = tmp_path / "experts" / "ant_reach"
+    shipped.mkdir(parents=True)
+    first = fake_run(tmp_path / "c", 3000, 30.0, init_from=shipped)
+    second = fake_run(tmp_path / "d", 2000, 20.0, init_from=first / "pretrained_model")
+    earlier = [
+        {"run": "a", "checkpoint": "000005000", "command": "train a", "env_steps": 5000, "wall_time_s": 50.0},
+        {"run": "b", "checkpoint": "000002000", "command": "train b", "env_steps": 2000, "wall_time_s": 30.0},
+        {
+            "run": str(tmp_path / "c"),
+            "checkpoint": first.name,
+            "command": "train c",
+            "env_steps": 3000,
+            "wall_time_s": 30.0,
+        },
+    ]
+    info = {
+        "run": str(tmp_path / "d"),
+        "checkpoint": second.name,
+        "train_command": "train d",
+        "init_chain": earlier,
+    }
+    info.update(env_steps=12000, wall_time_s=130.0)
+    (shipped / "expert_info.json").write_text(json.dumps(info))
+    third = fake_run(tmp_path / "e", 1000, 10.0, init_from=second / "pretrained_model")
+
+    stages = load_script("scripts/export_expert.py").training_stages(third)
+
+    runs = ["a", "b", *(str(tmp_path / name) for name in "cde")]
+    assert [stage["run"] for stage in stages] == runs
+    assert [stage["env_steps"] for stage in stages] == [5000, 2000, 3000, 2000, 1000]

@@ -12,7 +12,7 @@ grids:
   - tasks: [hand_rotate, fetch_push]
     methods: [drail, diffail, bc]
     seeds: [1]
-  # AntReach on the expert shipped on 2026-12-24 (67 % at the training noise 0.03; the one
+  # AntReach on the expert shipped on 2026-12-24 (78 % at the training noise 0.03; the one
   # before had 0 % there, and its runs were stopped: results/paper_budget/README.md).
   - tasks: [ant_reach]
     methods: [drail, wail, bc]
