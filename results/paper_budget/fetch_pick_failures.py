@@ -1,7 +1,7 @@
 """Where a FetchPick policy's failures are: over 100 episodes (seeds 1000-1099, the task's
-training options, the stochastic policy as the trainer evaluates it), whether the object was lifted (2 cm), the closest
-gripper-object distance, the final object-goal distance and the object's start offset from the
-gripper, for successes and failures apart.
+training options, the stochastic policy as the trainer evaluates it), whether the object was
+lifted (2 cm), the closest gripper-object distance, the final object-goal distance and the
+object's start offset from the gripper, for successes and failures apart.
 
 python results/paper_budget/fetch_pick_failures.py <run>/checkpoints/<step>
 """
