@@ -1,6 +1,7 @@
 # The paper's main table at the paper's budgets (each config's total_env_steps), seed 1 first, in
 # order of cost: DRAIL beside its closest rival (DiffAIL; WAIL on AntReach, the best online
-# baseline there) and BC, per task; then Maze at 25M (DRAIL and GAIL seeds 1-3, DiffAIL seed 1).
+# baseline there) and BC, per task; then Maze at 25M (DRAIL and GAIL seeds 1-3, DiffAIL seed 1);
+# then seeds 2 and 3 of DRAIL and DiffAIL on the two 5M tasks, for their order over three seeds.
 # Two runs at once (one core each), a checkpoint every 250k env steps, the compiled steps.
 #   for t in hand_rotate fetch_push ant_reach fetch_pick walker maze; do lerobot-drail-convert --task=$t; done
 #   lerobot-drail-sweep --config_path=configs/sweeps/paper_budget.yaml
@@ -26,3 +27,6 @@ grids:
   - tasks: [maze]
     methods: [diffail]
     seeds: [1]
+  - tasks: [hand_rotate, fetch_push]
+    methods: [drail, diffail]
+    seeds: [2, 3]
