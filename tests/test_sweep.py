@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -20,7 +21,7 @@ pytest.importorskip("ray")
 from lerobot_drail.io import locks  # noqa: E402
 from lerobot_drail.runs import checkpoint as ckpt  # noqa: E402
 from lerobot_drail.sweep import worker  # noqa: E402
-from lerobot_drail.sweep.grid import RunState, run_state  # noqa: E402
+from lerobot_drail.sweep.grid import RunState, run_progress, run_state  # noqa: E402
 from lerobot_drail.sweep.report import collect_comparison, summarise  # noqa: E402
 from lerobot_drail.sweep.stats import iqm, iqm_interval, mean_std, stratified_bootstrap_ci  # noqa: E402
 
@@ -109,6 +110,14 @@ def test_killed_sweep_resumes_and_reports(maze_dataset, tmp_path, capsys):
     bc_written = bc_eval.stat().st_mtime_ns
     bc_log = (out / "maze" / "bc" / "seed1.log").read_text()
     capsys.readouterr()
+    sweep_main([f"--config_path={config}", "--dry_run=true"])  # the plan, with where each run stands
+    plan = capsys.readouterr().out
+    assert re.search(
+        r"finished  maze/bc seed 1 \(1 of 1 epochs, last evaluation \d+\.\d % at epoch 1\): ", plan
+    ), plan
+    assert re.search(
+        r"resumable maze/drail seed 1 \([\d,]+ of 65,536 env steps, (not evaluated yet|last evaluation)", plan
+    ), plan
 
     import ray
 
@@ -200,6 +209,46 @@ def test_sigterm_stops_a_sweep_and_its_trainers_and_a_second_sweep_is_refused(ma
 
     sweep_main([f"--config_path={config}", "--dry_run=true"])  # the rerun's plan
     assert "1 runs, 0 finished, 1 to resume, 0 to start" in capsys.readouterr().out
+
+
+def test_run_progress_reads_the_last_checkpoint(tmp_path):
+    def checkpoint(run: Path, name: str, summary: dict, config: dict) -> None:
+        pretrained = run / "checkpoints" / name / "pretrained_model"
+        pretrained.mkdir(parents=True)
+        (pretrained / "training_summary.json").write_text(json.dumps(summary))
+        (pretrained / "train_config.json").write_text(json.dumps(config))
+        link = run / "checkpoints" / "last"
+        link.unlink(missing_ok=True)
+        link.symlink_to(name)
+
+    assert run_progress(tmp_path / "none") is None
+    online = tmp_path / "fetch_pick"
+    checkpoint(
+        online, "000250000", {"task": "fetch_pick", "env_steps": 249856}, {"total_env_steps": 25_000_000}
+    )
+    assert run_progress(online) == "249,856 of 25M env steps, not evaluated yet"
+    last_eval = {"env_steps": 14_991_360, "pc_success": 83.0, "avg_sum_reward": 0.83, "n_episodes": 100}
+    summary = {"task": "fetch_pick", "env_steps": 15_740_928, "last_eval": last_eval}
+    checkpoint(online, "015740928", summary, {"total_env_steps": 25_000_000})
+    assert run_progress(online) == "15.74M of 25M env steps, last evaluation 83.0 % at 14.99M"
+    walker = tmp_path / "walker"  # judged by its return
+    summary = {
+        "task": "walker",
+        "env_steps": 2_000_000,
+        "last_eval": {**last_eval, "avg_sum_reward": 2505.27},
+    }
+    checkpoint(walker, "002000000", summary, {"total_env_steps": 25_000_000})
+    assert run_progress(walker).endswith("last evaluation return 2505.3 at 14.99M")
+    offline = tmp_path / "bc"
+    summary = {
+        "task": "maze",
+        "env_steps": 0,
+        "steps": 4000,
+        "epochs": 50,
+        "last_eval": {"step": 4000, "pc_success": 75.0},
+    }
+    checkpoint(offline, "000004000", summary, {"epochs": 1000})
+    assert run_progress(offline) == "50 of 1000 epochs, last evaluation 75.0 % at epoch 50"
 
 
 def test_bad_sweep_files_fail_in_one_line(tmp_path, capsys):

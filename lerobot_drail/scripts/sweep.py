@@ -27,7 +27,7 @@ from lerobot.configs import parser
 from lerobot_drail.io import locks
 from lerobot_drail.io.files import write_json_atomic
 from lerobot_drail.scripts._cli import SWEEP_CONFIGS, CommandError, cli_entry
-from lerobot_drail.sweep.grid import RunState, SweepConfig, expand, run_state
+from lerobot_drail.sweep.grid import RunState, SweepConfig, expand, run_progress, run_state
 from lerobot_drail.sweep.runner import (
     RAY_LOG,
     cluster_cpus,
@@ -81,7 +81,11 @@ def _run_sweep(cfg: SweepConfig, sweep_dir: Path) -> None:
     )
     if cfg.dry_run:
         for r in runs:
-            print(f"  {states[r.folder].value:9s} {r.name}: {' '.join(r.command(states[r.folder])[2:])}")
+            progress = run_progress(r.folder) if states[r.folder] is not RunState.NEW else None
+            where = f" ({progress})" if progress else ""
+            print(
+                f"  {states[r.folder].value:9s} {r.name}{where}: {' '.join(r.command(states[r.folder])[2:])}"
+            )
         return
     sweep_dir.mkdir(parents=True, exist_ok=True)
     manifest = {

@@ -130,6 +130,60 @@ def run_state(run_dir: Path) -> RunState:
     return RunState.RESUMABLE if ckpt.last_checkpoint(run_dir) is not None else RunState.NEW
 
 
+def run_progress(run_dir: Path) -> str | None:
+    """Where a run stands, from its last checkpoint (None before its first): the env steps
+    done of its budget (epochs for an offline run) and its latest evaluation, e.g.
+    `15.74M of 25M env steps, last evaluation 83.0 % at 14.99M`."""
+    last = ckpt.last_checkpoint(run_dir)
+    if last is None:
+        return None
+    pretrained = last / ckpt.PRETRAINED_MODEL_DIR
+    summary = ckpt.read_training_summary(pretrained)
+    try:
+        config = json.loads((pretrained / ckpt.TRAIN_CONFIG_NAME).read_text())
+    except (OSError, ValueError):
+        config = {}
+    offline = not summary.get("env_steps") and "epochs" in summary
+    if offline:
+        done = f"{summary['epochs']} of {config.get('epochs', '?')} epochs"
+    else:
+        done = (
+            f"{_millions(summary.get('env_steps'))} of {_millions(config.get('total_env_steps'))} env steps"
+        )
+    last_eval = summary.get("last_eval")
+    if not isinstance(last_eval, dict):
+        return f"{done}, not evaluated yet"
+    if offline:
+        per_epoch = summary.get("steps", 0) / summary["epochs"] if summary["epochs"] else 0
+        when = f"epoch {round(last_eval.get('step', 0) / per_epoch)}" if per_epoch else "step ?"
+    else:
+        when = _millions(last_eval.get("env_steps"))
+    return f"{done}, last evaluation {_eval_figure(last_eval, summary.get('task'))} at {when}"
+
+
+def _millions(env_steps: Any) -> str:
+    """15740928 -> 15.74M, 25000000 -> 25M; under a million in full (65,536)."""
+    if not isinstance(env_steps, int | float):
+        return "?"
+    if env_steps < 1_000_000:
+        return f"{int(env_steps):,}"
+    return f"{env_steps / 1e6:.2f}".rstrip("0").rstrip(".") + "M"
+
+
+def _eval_figure(last_eval: dict[str, Any], task: Any) -> str:
+    """The success rate, or the return of a task judged by its return."""
+    from lerobot_drail.tasks.registry import UnknownTaskError, get_task
+
+    try:
+        success_metric = get_task(task).success_metric if isinstance(task, str) else True
+    except (UnknownTaskError, ValueError):
+        success_metric = True
+    value = last_eval.get("pc_success" if success_metric else "avg_sum_reward")
+    if not isinstance(value, int | float):
+        return "?"
+    return f"{value:.1f} %" if success_metric else f"return {value:.1f}"
+
+
 def format_value(value: float) -> str:
     """An axis value as it appears in folder names and arguments (2000.0 -> 2000, 0.25 -> 0.25)."""
     return str(int(value)) if float(value).is_integer() else f"{value:g}"
