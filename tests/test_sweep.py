@@ -393,6 +393,24 @@ def sweep_run(sweep: Path, seed: int, final: float, provenance: dict | None) -> 
     return run
 
 
+def test_report_says_where_an_unfinished_run_stands(tmp_path):
+    import factories
+
+    from lerobot_drail.sweep.report import collect_sweep, markdown
+
+    sweep = tmp_path / "sweep"
+    sweep_run(sweep, 1, 80.0, None)
+    factories.make_run_checkpoint(sweep / "maze" / "drail" / "seed2", seed=2)  # no evaluation yet
+    summary = summarise(collect_sweep(sweep), reps=100)
+    (cell,) = summary["cells"]
+    assert cell["n_finished"] == 1
+    assert cell["progress_per_seed"] == {2: "1,000 env steps, not evaluated yet"}
+    line = "- maze - DRAIL: seed 1: 80.0, seed 2: unfinished (1,000 env steps, not evaluated yet)"
+    assert line in markdown(summary, str(sweep), []).splitlines()
+    # The same from the report's JSON, whose keys are strings.
+    assert line in markdown(json.loads(json.dumps(summary)), str(sweep), []).splitlines()
+
+
 def test_report_marks_cells_that_mix_commits(tmp_path):
     import factories
 

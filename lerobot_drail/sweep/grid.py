@@ -144,12 +144,14 @@ def run_progress(run_dir: Path) -> str | None:
     except (OSError, ValueError):
         config = {}
     offline = not summary.get("env_steps") and "epochs" in summary
-    if offline:
-        done = f"{summary['epochs']} of {config.get('epochs', '?')} epochs"
-    else:
-        done = (
-            f"{_millions(summary.get('env_steps'))} of {_millions(config.get('total_env_steps'))} env steps"
-        )
+    done, budget, unit = (
+        (summary["epochs"], config.get("epochs"), "epochs")
+        if offline
+        else (_millions(summary.get("env_steps")), config.get("total_env_steps"), "env steps")
+    )
+    if budget is not None:
+        done = f"{done} of {budget if offline else _millions(budget)}"
+    done = f"{done} {unit}"
     last_eval = summary.get("last_eval")
     if not isinstance(last_eval, dict):
         return f"{done}, not evaluated yet"

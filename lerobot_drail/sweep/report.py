@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_drail.runs import provenance
-from lerobot_drail.sweep.grid import final_eval_info, format_value
+from lerobot_drail.sweep.grid import final_eval_info, format_value, run_progress
 from lerobot_drail.sweep.stats import BOOTSTRAP, MIN_BOOTSTRAP_RUNS, iqm_interval, mean_std
 from lerobot_drail.tasks.paper import paper_result
 from lerobot_drail.training.config import task_slug
@@ -59,6 +59,7 @@ class RunResult:
     run_dir: str | None = None  # the run folder, for runs read from a sweep
     # `provenance.labels` of the run's last checkpoint (None: not a run folder, e.g. untrained)
     provenance: dict[str, list[str]] | None = None
+    progress: str | None = None  # an unfinished run's `grid.run_progress`
 
 
 def task_metric(task: str) -> str:
@@ -108,9 +109,20 @@ def collect_sweep(sweep_dir: Path) -> list[RunResult]:
             final = overall["pc_success"] if metric == "success" else overall["avg_sum_reward"]
         curve = _curve(seed_dir / "metrics.jsonl", metric)
         origin = provenance.labels(_run_provenance(seed_dir))
+        progress = run_progress(seed_dir) if final is None else None
         results.append(
             RunResult(
-                task, method, int(match["seed"]), axis, value, metric, final, curve, str(seed_dir), origin
+                task,
+                method,
+                int(match["seed"]),
+                axis,
+                value,
+                metric,
+                final,
+                curve,
+                str(seed_dir),
+                origin,
+                progress,
             )
         )
     return results
@@ -235,6 +247,9 @@ def summarise(results: list[RunResult], reps: int = 2000, seed: int = 0) -> dict
             "n_runs": len(runs),
             "n_finished": len(finals),
             "final_per_seed": {r.seed: r.final for r in sorted(runs, key=lambda r: r.seed)},
+            "progress_per_seed": {
+                r.seed: r.progress for r in sorted(runs, key=lambda r: r.seed) if r.progress
+            },
         }
         if finals:
             mean, std = mean_std(finals)
@@ -411,10 +426,11 @@ def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
                 f"{', '.join(a['tasks'])} | {a['n']} | {interval} |"
             )
     lines += provenance_lines(cells)
-    lines += ["", "Per seed (final evaluation):", ""]
+    lines += ["", "Per seed (final evaluation; an unfinished run: where its last checkpoint stands):", ""]
     for c in cells:
+        progress = {int(s): p for s, p in (c.get("progress_per_seed") or {}).items()}
         per_seed = ", ".join(
-            f"seed {s}: {'unfinished' if v is None else _fmt(v, c['metric'])}"
+            f"seed {s}: {_fmt(v, c['metric']) if v is not None else _unfinished(progress.get(int(s)))}"
             for s, v in c["final_per_seed"].items()
         )
         lines.append(
@@ -423,6 +439,10 @@ def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
     if plots:
         lines += ["", "Plots:", ""] + [f"- `{p}`" for p in plots]
     return "\n".join(lines) + "\n"
+
+
+def _unfinished(progress: str | None) -> str:
+    return f"unfinished ({progress})" if progress else "unfinished"
 
 
 def provenance_lines(cells: list[dict[str, Any]]) -> list[str]:
