@@ -29,9 +29,11 @@ def test_registry():
     assert {"fetch_push", "fetch_pick"} <= set(task_names())
     push, pick = get_task("fetch_push"), get_task("fetch_pick")
     assert (push.obs_dim, push.action_dim, push.horizon, push.default_episodes) == (16, 3, 60, 664)
-    assert (pick.obs_dim, pick.action_dim, pick.horizon, pick.default_episodes) == (16, 4, 50, 303)
+    assert (pick.obs_dim, pick.action_dim, pick.horizon, pick.default_transitions) == (16, 4, 50, 10000)
+    assert push.record_options == {"noise": 1.0}
+    assert pick.record_options == {"noise": 1.0, "end_on_success": False}  # to the step limit
     for task in (push, pick):
-        assert task.record_options == {"noise": 1.0} and task.train_options == {"noise": 1.5}
+        assert task.train_options == {"noise": 1.5}
         assert task.make_env().action_space.shape == (task.action_dim,)
 
 
@@ -90,6 +92,28 @@ def test_object_and_goal_sampled_in_scaled_boxes(noise):
     assert obs[15] == pytest.approx(push.fetch.height_offset)  # Push goals lie on the table
 
 
+def test_pick_expert_holds_the_block_at_the_goal_to_the_step_limit():
+    """The original's script: open 3 cm above the block, close by -0.005 on it, carry the block
+    to the goal, then hold still; recorded without the end on success, it keeps the block at
+    the goal to the last step."""
+    env, expert = FetchPickEnv(noise=1.0, end_on_success=False), FetchPickExpert(seed=0)
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        expert.reset(env, obs)
+        grippers, successes = [], []
+        for _ in range(env.horizon):
+            action = expert.act(obs)
+            obs, reward, terminated, truncated, info = env.step(action)
+            grippers.append(action[3])
+            successes.append(info["is_success"])
+            assert not terminated
+        assert truncated and successes[-1] and expert.phase == 3
+        first = successes.index(True)
+        assert 0 < first < env.horizon - 1 and all(successes[first:])
+        assert set(grippers) == {np.float32(0.05), np.float32(-0.005)} and grippers[0] == np.float32(0.05)
+        np.testing.assert_array_equal(action[:3], 0.0)  # held still at the end
+
+
 @pytest.mark.parametrize("name", sorted(ENVS))
 def test_expert_succeeds_and_success_ends_the_episode(name):
     env_cls, expert_cls = ENVS[name]
@@ -125,9 +149,9 @@ def test_record_round_trip(tmp_path):
     task = get_task("fetch_pick")
     root = tmp_path / "fetch_pick_expert"
     summary = record_expert_dataset(task, root, "test/fetch_pick_expert", n_episodes=2, seed=7)
-    assert summary.n_episodes == 2 and summary.options == {"noise": 1.0}
+    assert summary.n_episodes == 2 and summary.options == {"noise": 1.0, "end_on_success": False}
     # Replay the same seeded episodes independently of the recorder.
-    env, expert = FetchPickEnv(noise=1.0), FetchPickExpert(seed=7)
+    env, expert = FetchPickEnv(noise=1.0, end_on_success=False), FetchPickExpert(seed=7)
     obs_rows, act_rows = [], []
     for k in range(summary.attempts):
         obs, _ = env.reset(seed=7 + k)
@@ -144,9 +168,9 @@ def test_record_round_trip(tmp_path):
             obs_rows += ep_obs
             act_rows += ep_act
     ds = LeRobotDataset("test/fetch_pick_expert", root=root)
-    assert ds.num_episodes == 2 and len(ds) == len(obs_rows) == summary.n_frames
+    assert ds.num_episodes == 2 and len(ds) == len(obs_rows) == summary.n_frames == 2 * task.horizon
     assert ds.features["observation.state"]["names"] == list(task.obs_names)
-    data = load_expert_transitions(root, task=task)
+    data = load_expert_transitions(root, task=task, trim_at_success=False)
     np.testing.assert_array_equal(data.obs.numpy(), np.stack(obs_rows))
     np.testing.assert_array_equal(data.actions.numpy(), np.stack(act_rows))
     card = (root / "README.md").read_text()
@@ -186,24 +210,27 @@ def test_convert_cli_records_at_a_noise_level(tmp_path, capsys):
     assert "--noise=2.0" in (root / "README.md").read_text()
 
 
-@pytest.mark.parametrize("name", sorted(ENVS))
-def test_lean_batched_env_matches_the_gymnasium_envs_bit_for_bit(name):
+@pytest.mark.parametrize(
+    ("name", "action_noise", "end_on_success"),
+    [("fetch_push", 0.3, True), ("fetch_pick", 0.05, True), ("fetch_pick", 0.05, False)],
+)
+def test_lean_batched_env_matches_the_gymnasium_envs_bit_for_bit(name, action_noise, end_on_success):
     import json
 
     from lerobot_drail.tasks.base import BatchedEnv
     from lerobot_drail.tasks.fetch import FetchBatchedEnv
 
-    task, n = get_task(name), 4
-    lean = task.make_batched_env(n)
+    task, n, options = get_task(name), 4, {"end_on_success": end_on_success}
+    lean = task.make_batched_env(n, **options)
     assert isinstance(lean, FetchBatchedEnv)
-    generic = BatchedEnv([task.build_env() for _ in range(n)])
+    generic = BatchedEnv([task.build_env(options) for _ in range(n)])
     # Noisy experts: many episodes end on success, others run to the horizon.
-    experts = [ENVS[name][1](action_noise=0.3, seed=i) for i in range(n)]
+    experts = [ENVS[name][1](action_noise=action_noise, seed=i) for i in range(n)]
     obs = lean.reset(seed=3)
     assert np.array_equal(obs, generic.reset(seed=3))
     for i, expert in enumerate(experts):
         expert.reset(lean.envs[i], obs[i])
-    successes = truncations = 0
+    successes = truncations = reached = 0
     for step in range(400):
         actions = np.stack([expert.act(o) for expert, o in zip(experts, obs, strict=True)])
         a, b = lean.step(actions), generic.step(actions)
@@ -213,10 +240,16 @@ def test_lean_batched_env_matches_the_gymnasium_envs_bit_for_bit(name):
         for i in np.flatnonzero(a.terminated | a.truncated):
             experts[i].reset(lean.envs[i], obs[i])
         successes += int(a.terminated.sum())
+        reached += int(a.success.sum())
         truncations += int(a.truncated.sum())
         if step == 200:  # states cross over both ways and continue exactly
             state_a, state_b = (json.loads(json.dumps(r.get_state())) for r in (lean, generic))
             assert state_a == state_b
-            lean, generic = task.make_batched_env(n), BatchedEnv([task.build_env() for _ in range(n)])
+            lean = task.make_batched_env(n, **options)
+            generic = BatchedEnv([task.build_env(options) for _ in range(n)])
             assert np.array_equal(lean.set_state(state_b), generic.set_state(state_a))
-    assert successes > 5 and truncations > 5, (successes, truncations)
+    assert truncations > 5, truncations
+    if end_on_success:
+        assert successes > 5, successes
+    else:  # successes do not end episodes: every one runs to the horizon
+        assert successes == 0 and truncations == 400 * n // task.horizon and reached > 5

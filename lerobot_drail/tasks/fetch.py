@@ -110,11 +110,14 @@ class FetchTaskEnv(TaskEnv):
     _description: str
     _action_dim: int
 
-    def __init__(self, noise: float = 1.0, render_mode: str | None = None):
+    def __init__(self, noise: float = 1.0, end_on_success: bool = True, render_mode: str | None = None):
         if not noise > 0:
             raise ValueError(f"noise must be positive, got {noise}")
         super().__init__(self._horizon, self._description, render_mode)
         self.noise = float(noise)
+        # False: episodes run to the horizon whatever happens (the original's demonstration
+        # recording); training and evaluation end them on success.
+        self.end_on_success = bool(end_on_success)
         self.fetch = self._sim_class(render_mode=render_mode)
         self.fetch.noise = self.noise
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(16,), dtype=np.float32)
@@ -149,7 +152,7 @@ class FetchTaskEnv(TaskEnv):
         self._last_obs = self.flat_obs(obs_dict)
         dist = np.linalg.norm(obs_dict["achieved_goal"] - self.fetch.goal)
         success = bool(dist < SUCCESS_DISTANCE)
-        return self._last_obs, float(success), success, success
+        return self._last_obs, float(success), success, success and self.end_on_success
 
     def render(self):
         return self.fetch.render()
@@ -217,6 +220,7 @@ class FetchBatchedEnv(BatchedEnv):
             raise TypeError("FetchBatchedEnv runs FetchTaskEnvs of one kind only")
         sim = first.fetch
         model = sim.model
+        self._end_on_success = np.array([e.end_on_success for e in self.fetch_envs])
         self._block_gripper = sim.block_gripper
         self._n_substeps = sim.n_substeps
         self._grip_site, self._object_site = model.site("robot0:grip").id, model.site("object0").id
@@ -292,10 +296,9 @@ class FetchBatchedEnv(BatchedEnv):
         final_obs = obs.copy()
         for env, row in zip(self.fetch_envs, obs64, strict=True):
             env._last_obs = row.copy()
-        truncated = self._end_episodes(obs, success.copy())
-        return BatchStep(
-            obs.copy(), success.astype(np.float32), success.copy(), truncated, success, final_obs
-        )
+        terminated = success & self._end_on_success
+        truncated = self._end_episodes(obs, terminated.copy())
+        return BatchStep(obs.copy(), success.astype(np.float32), terminated, truncated, success, final_obs)
 
 
 class _FetchExpert:
@@ -315,7 +318,10 @@ class _FetchExpert:
         self.phase = 0
 
     def _move(self, grip: np.ndarray, target: np.ndarray) -> np.ndarray:
-        move = self.gain * (target - grip)
+        return self._displace(target - grip)
+
+    def _displace(self, offset: np.ndarray) -> np.ndarray:
+        move = self.gain * offset
         if self.action_noise > 0:
             move = move + self.rng.normal(0.0, self.action_noise, size=3)
         return np.clip(move, -1.0, 1.0)
@@ -364,32 +370,45 @@ class FetchPushExpert(_FetchExpert):
 
 
 class FetchPickExpert(_FetchExpert):
-    """Move above the block with the gripper open, descend, close, carry to the goal, hold."""
+    """The original's pick-and-place script, phase by phase (each left once its distance is
+    under the threshold, never re-entered): (0) 3 cm above the block, opening (+0.05), until
+    within 5 mm; (1) onto the block, closing (-0.005), until within 5 mm; (2) the block to the
+    goal (gain x (goal - block)), closing, until within 1 cm; (3) still, closing, to the end of
+    the episode. The finger command is added to the fingers' position (position actuators),
+    so -0.005 closes them 5 mm per step at most and then presses on the block."""
 
-    above = 0.05
+    above = 0.03
+    open_command = 0.05
+    close_command = -0.005
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = obs.astype(np.float64)
-        grip, obj, fingers, goal = obs[0:3], obs[3:6], obs[9:11], obs[13:16]
-        gripper = 1.0
-        if self.phase == 0:  # above the block, open
-            target = obj + [0.0, 0.0, self.above]
-            if np.linalg.norm(grip - target) < 0.01:
-                self.phase = 1
-        if self.phase == 1:  # descend, open
-            target = obj.copy()
-            if np.linalg.norm(grip - obj) < 0.01:
-                self.phase = 2
-        if self.phase == 2:  # close on the block
-            target, gripper = obj.copy(), -1.0
-            if fingers.sum() < 0.052:
-                self.phase = 3
-        if self.phase == 3:  # carry to the goal and hold
-            target, gripper = goal.copy(), -1.0
-        return np.append(self._move(grip, target), gripper).astype(np.float32)
+        obj, to_block, goal = obs[3:6], obs[6:9], obs[13:16]
+        if self.phase == 0:  # above the block, opening
+            offset = to_block + [0.0, 0.0, self.above]
+            if np.linalg.norm(offset) >= 0.005:
+                return np.append(self._displace(offset), self.open_command).astype(np.float32)
+            self.phase = 1
+        if self.phase == 1:  # onto the block, closing
+            if np.linalg.norm(to_block) >= 0.005:
+                return np.append(self._displace(to_block), self.close_command).astype(np.float32)
+            self.phase = 2
+        if self.phase == 2:  # the block to the goal
+            if np.linalg.norm(goal - obj) >= 0.01:
+                return np.append(self._displace(goal - obj), self.close_command).astype(np.float32)
+            self.phase = 3
+        return np.array([0.0, 0.0, 0.0, self.close_command], dtype=np.float32)  # hold
 
 
-def _spec(name: str, env_cls: type[FetchTaskEnv], expert: type, episodes: int, card: str) -> TaskSpec:
+def _spec(
+    name: str,
+    env_cls: type[FetchTaskEnv],
+    expert: type,
+    card: str,
+    episodes: int = 100,
+    transitions: int | None = None,
+    record_to_horizon: bool = False,
+) -> TaskSpec:
     actions = ("dx", "dy", "dz") + (("gripper",) if env_cls._action_dim == 4 else ())
     return TaskSpec(
         name=name,
@@ -404,13 +423,26 @@ def _spec(name: str, env_cls: type[FetchTaskEnv], expert: type, episodes: int, c
         make_env=env_cls,
         make_expert=expert,
         success_metric=True,
-        record_options={"noise": 1.0},
+        record_options={"noise": 1.0} | ({"end_on_success": False} if record_to_horizon else {}),
         train_options={"noise": 1.5},
         default_episodes=episodes,
+        default_transitions=transitions,
         dataset_card=card,
         batched_env=FetchBatchedEnv,
     )
 
 
-FETCH_PUSH = register_task(_spec("fetch_push", FetchPushEnv, FetchPushExpert, 664, "fetch_push.md"))
-FETCH_PICK = register_task(_spec("fetch_pick", FetchPickEnv, FetchPickExpert, 303, "fetch_pick.md"))
+FETCH_PUSH = register_task(_spec("fetch_push", FetchPushEnv, FetchPushExpert, "fetch_push.md", episodes=664))
+# The original's pick demonstrations run to the step limit (the object held at the goal after
+# the first success) and keep the episodes successful at their last step; its dataset is the
+# first 10000 transitions of those.
+FETCH_PICK = register_task(
+    _spec(
+        "fetch_pick",
+        FetchPickEnv,
+        FetchPickExpert,
+        "fetch_pick.md",
+        transitions=10000,
+        record_to_horizon=True,
+    )
+)
