@@ -9,7 +9,10 @@ finished, so the sweep resumes it from there on another machine; for a finished 
 `lerobot-drail-report` and the sweep read (`metrics.jsonl`, the final checkpoint's
 `eval_info.json`, `pretrained_model/{train_config,training_summary,provenance}.json`, the `last`
 link); the finished runs of the `--weights` method (default drail, the zoo's source) keep their
-policy and reward model too, without the optimizer state.
+policy and reward model too, without the optimizer state. With `--max_checkpoint_mb`, an
+unfinished run whose last checkpoint is larger keeps only its `metrics.jsonl`: on another
+machine it starts again from the beginning, which is cheaper than committing the checkpoint
+when the run is young.
 Older checkpoints are dropped. `restore` copies a saved tree into a sweep folder, never over a
 run folder that has a later checkpoint than the saved one.
 """
@@ -36,7 +39,11 @@ def run_folders(sweep_dir: Path) -> list[Path]:
     )
 
 
-def save_run(run: Path, dest: Path, keep_weights: bool) -> str:
+def folder_mb(folder: Path) -> float:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file() and not p.is_symlink()) / 2**20
+
+
+def save_run(run: Path, dest: Path, keep_weights: bool, max_checkpoint_mb: float | None = None) -> str:
     state = run_state(run)
     last = last_checkpoint(run)
     if dest.exists():
@@ -46,6 +53,13 @@ def save_run(run: Path, dest: Path, keep_weights: bool) -> str:
         shutil.copy2(run / "metrics.jsonl", dest / "metrics.jsonl")
     if last is None:
         return f"{state.value}: no checkpoint"
+    if state is not RunState.FINISHED and max_checkpoint_mb is not None:
+        size = folder_mb(last)
+        if size > max_checkpoint_mb:
+            return (
+                f"{state.value}: checkpoint {last.name} ({size:.0f} MB) is over --max_checkpoint_mb "
+                f"{max_checkpoint_mb:g}: only metrics.jsonl saved (on another machine the run starts again)"
+            )
     target = dest / "checkpoints" / last.name
     if state is RunState.FINISHED and not keep_weights:
         (target / "pretrained_model").mkdir(parents=True)
@@ -80,6 +94,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("source", type=Path)
     parser.add_argument("dest", type=Path)
     parser.add_argument("--weights", default="drail", help="method whose finished runs keep their weights")
+    parser.add_argument(
+        "--max_checkpoint_mb",
+        type=float,
+        default=None,
+        help="save: an unfinished run with a larger last checkpoint keeps only its metrics",
+    )
     args = parser.parse_args(argv)
     if not args.source.is_dir():
         print(f"error: {args.source} is not a folder", file=sys.stderr)
@@ -88,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         rel = run.relative_to(args.source)
         if args.action == "save":
             method = rel.parts[1] if len(rel.parts) > 1 else ""
-            print(f"{rel}: {save_run(run, args.dest / rel, keep_weights=method == args.weights)}")
+            kept = save_run(run, args.dest / rel, method == args.weights, args.max_checkpoint_mb)
+            print(f"{rel}: {kept}")
         else:
             print(f"{rel}: {restore_run(run, args.dest / rel)}")
     return 0

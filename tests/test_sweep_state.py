@@ -69,3 +69,27 @@ def test_save_keeps_what_resumes_or_reports_and_restore_puts_it_back(tmp_path, c
     module.main(["restore", str(saved), str(restored)])
     assert "kept" in capsys.readouterr().out
     assert last_checkpoint(restored / "maze" / "gail" / "seed1").name == "000003000"
+
+
+def test_a_large_unfinished_checkpoint_is_left_out_on_request(tmp_path, capsys):
+    module = sweep_state()
+    sweep = tmp_path / "sweep"
+    two_checkpoint_run(sweep / "maze" / "drail" / "seed1", finished=False)
+    two_checkpoint_run(sweep / "maze" / "gail" / "seed1", finished=True)
+    last = sweep / "maze" / "drail" / "seed1" / "checkpoints" / "000002000"
+    (last / "reward_model" / "model.safetensors").write_bytes(bytes(3 * 2**20))  # 3 MB
+    saved = tmp_path / "saved"
+    assert module.main(["save", str(sweep), str(saved), "--max_checkpoint_mb=2"]) == 0
+    out = capsys.readouterr().out
+    assert "maze/drail/seed1: resumable: checkpoint 000002000 (3 MB) is over --max_checkpoint_mb 2" in out
+    young = saved / "maze" / "drail" / "seed1"
+    assert sorted(p.name for p in young.iterdir()) == ["metrics.jsonl"]
+    assert run_state(saved / "maze" / "gail" / "seed1") is RunState.FINISHED  # finished runs as before
+    # Restoring leaves such a run to start again: nothing is put in its place.
+    restored = tmp_path / "restored"
+    assert module.main(["restore", str(saved), str(restored)]) == 0
+    assert "maze/drail/seed1: nothing saved" in capsys.readouterr().out
+    assert not (restored / "maze" / "drail" / "seed1").exists()
+    # Under the limit, the checkpoint is saved whole as before.
+    assert module.main(["save", str(sweep), str(tmp_path / "whole"), "--max_checkpoint_mb=10"]) == 0
+    assert run_state(tmp_path / "whole" / "maze" / "drail" / "seed1") is RunState.RESUMABLE
