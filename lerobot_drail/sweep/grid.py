@@ -172,14 +172,19 @@ def _millions(env_steps: Any) -> str:
     return f"{env_steps / 1e6:.2f}".rstrip("0").rstrip(".") + "M"
 
 
-def _eval_figure(last_eval: dict[str, Any], task: Any) -> str:
-    """The success rate, or the return of a task judged by its return."""
-    from lerobot_drail.tasks.registry import UnknownTaskError, get_task
+def task_metric(task: str) -> str:
+    """`success` for tasks with a success signal, else `return` (Walker, CarRacing)."""
+    from lerobot_drail.tasks import get_task
 
     try:
-        success_metric = get_task(task).success_metric if isinstance(task, str) else True
-    except (UnknownTaskError, ValueError):
-        success_metric = True
+        return "success" if get_task(task).success_metric else "return"
+    except Exception:
+        return "success"
+
+
+def _eval_figure(last_eval: dict[str, Any], task: Any) -> str:
+    """The success rate, or the return of a task judged by its return."""
+    success_metric = not isinstance(task, str) or task_metric(task) == "success"
     value = last_eval.get("pc_success" if success_metric else "avg_sum_reward")
     if not isinstance(value, int | float):
         return "?"

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_drail.runs import provenance
-from lerobot_drail.sweep.grid import final_eval_info, format_value, run_progress
+from lerobot_drail.sweep.grid import final_eval_info, format_value, run_progress, task_metric
 from lerobot_drail.sweep.stats import BOOTSTRAP, MIN_BOOTSTRAP_RUNS, iqm_interval, mean_std
 from lerobot_drail.tasks.paper import paper_result
 from lerobot_drail.training.config import task_slug
@@ -60,16 +60,6 @@ class RunResult:
     # `provenance.labels` of the run's last checkpoint (None: not a run folder, e.g. untrained)
     provenance: dict[str, list[str]] | None = None
     progress: str | None = None  # an unfinished run's `grid.run_progress`
-
-
-def task_metric(task: str) -> str:
-    """`success` for tasks with a success signal, else `return` (Walker, CarRacing)."""
-    from lerobot_drail.tasks import get_task
-
-    try:
-        return "success" if get_task(task).success_metric else "return"
-    except Exception:
-        return "success"
 
 
 def _curve(metrics_path: Path, metric: str) -> list[tuple[int, float]]:
