@@ -9,12 +9,15 @@ import factories
 import pytest
 import torch
 import torch.nn.functional as F
+from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import get_policy_class
 from lerobot.rewards.factory import get_reward_model_class, make_reward_model
 from safetensors.torch import load_file
 from torch import nn
 
 from lerobot_drail.blocks.diffusion import DiffusionSchedule, ddpm_sample, denoising_loss, respaced_timesteps
+from lerobot_drail.data.load import load_expert_transitions
+from lerobot_drail.policies.bc.configuration_bc import BCConfig
 from lerobot_drail.policies.bc.modeling_bc import BCPolicy
 from lerobot_drail.policies.diffusion_mlp.modeling_diffusion_mlp import DiffusionMLPPolicy
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
@@ -313,6 +316,33 @@ def metrics(run_dir):
     return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
 
 
+def test_bc_action_std_scaling_regresses_scaled_actions_and_clips_before_rescaling():
+    cfg = BCConfig(
+        hidden_dims=[8],
+        action_std_scaling=True,
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (6,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
+    )
+    std = torch.tensor([0.5, 2.0])
+    policy = BCPolicy(cfg, dataset_stats={"action": {"mean": torch.zeros(2), "std": std}})
+    head = policy.net[-1]
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.copy_(torch.tensor([10.0, -0.25]))
+    states = {"observation.state": torch.randn(4, 6)}
+    # The output is clipped to [-1, 1] in std units, then scaled: 10 -> 1 std, -0.25 -> -0.25 std.
+    assert torch.allclose(policy.select_action(states), torch.tensor([[0.5, -0.5]]).expand(4, 2))
+    # The loss is on action / std.
+    actions = torch.tensor([[1.0, 2.0]]).expand(4, 2)
+    loss, _ = policy.forward(states | {"action": actions})
+    expected = ((torch.tensor([10.0, -0.25]) - actions[0] / std) ** 2).mean()
+    assert torch.isclose(loss, expected, rtol=1e-5)
+    # Without dataset statistics (as when loading a checkpoint) the buffer waits for the state dict.
+    fresh = BCPolicy(cfg)
+    fresh.load_state_dict(policy.state_dict())
+    assert torch.equal(fresh.action_std, std)
+
+
 def test_bc_learns_and_round_trips(maze_task, maze_dataset, tmp_path):
     torch.manual_seed(0)
     result = train_offline(offline_config(maze_dataset, tmp_path / "bc", "bc", epochs=30))
@@ -327,6 +357,9 @@ def test_bc_learns_and_round_trips(maze_task, maze_dataset, tmp_path):
     assert step_dir == result.checkpoint and isinstance(policy, BCPolicy)
     saved = load_file(str(result.checkpoint / "pretrained_model" / "model.safetensors"))
     assert saved.keys() == policy.state_dict().keys()
+    # Maze's config scales actions by the dataset's std (the original's action normalisation).
+    expert_actions = load_expert_transitions(maze_dataset, trim_at_success=False).actions
+    assert torch.allclose(saved["action_std"], expert_actions.std(0, unbiased=False), atol=1e-5)
     normalizer = load_file(
         str(
             next(

@@ -12,6 +12,10 @@ import pytest
 from factories import parse_train_config
 
 AUDITED = [
+    # Maze BC (configs/maze/50/bc.yaml): depth 3 = 3 tanh hidden layers of 256; actions scaled by
+    # their std, the output clipped before it is scaled back (--il-*-action-norm, --clip-actions).
+    ("maze/bc", "policy.hidden_dims", [256, 256, 256]),
+    ("maze/bc", "policy.action_std_scaling", True),
     # AntReach (NVlabs/DRAIL configs/ant/0.03/*.yaml): DRAIL disc-lr 2e-4, entropy 0.003 and
     # traj-frac 0.5 for every method (BC / DP: 0.5 x the 0.8 training split).
     ("ant_reach/drail", "reward_model.learning_rate", 2e-4),

@@ -6,12 +6,15 @@ seed: 1
 reward_model: null
 policy:
   type: bc
-  # The architecture table lists BC on Maze as "3 layers, hidden 256". The table counts the
-  # Linear layers of the tanh MLPs (its PPO policy rows say "3 layers, hidden 64", which
-  # method-facts confirms as 2 hidden layers of 64), so 3 layers = 2 hidden layers of 256.
-  hidden_dims: [256, 256]
+  # The original run config (NVlabs/DRAIL configs/maze/50/bc.yaml) sets depth 3 with the parser's
+  # hidden-dim 256: rlf's MLPBasic builds that many tanh hidden layers, then a Linear action head
+  # (as for FetchPick and HandRotate). The architecture table's "3 layers" undercounts it here.
+  hidden_dims: [256, 256, 256]
   activation: tanh
   optimizer_lr: 0.00005     # decayed linearly to 0 over all steps
+  # --il-in-action-norm --il-out-action-norm with --clip-actions: regress action / std, act with
+  # clip(output, -1, 1) * std (see BCConfig).
+  action_std_scaling: true
   grad_clip_norm: 0.5
 epochs: 2000                # passes over the dataset (as recorded, not trimmed at success)
 batch_size: 128

@@ -15,7 +15,8 @@ from lerobot_drail.policies.bc.configuration_bc import BCConfig
 
 class BCPolicy(PreTrainedPolicy):
     """a = MLP(s) on states already normalised by the preprocessor, or a = MLP(CNN(frames)) on
-    `observation.image` (uint8 or [0, 1] frames); deterministic."""
+    `observation.image` (uint8 or [0, 1] frames); deterministic. With `action_std_scaling`,
+    a = clip(MLP(s), -1, 1) * std (see `BCConfig`)."""
 
     config_class = BCConfig
     name = "bc"
@@ -33,6 +34,12 @@ class BCPolicy(PreTrainedPolicy):
             self.net = ConvMLP(
                 image_shape, 0, config.hidden_dims, action_dim, config.activation, config.cnn_feature_dim
             )
+        if config.action_std_scaling:
+            # Ones until set from the dataset statistics; a loaded checkpoint restores its own.
+            self.register_buffer("action_std", torch.ones(action_dim))
+            if dataset_stats is not None and ACTION in dataset_stats:
+                std = torch.as_tensor(dataset_stats[ACTION]["std"], dtype=torch.float32)
+                self.action_std.copy_(std.reshape(action_dim))
 
     def get_optim_params(self):
         return self.parameters()
@@ -42,15 +49,19 @@ class BCPolicy(PreTrainedPolicy):
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict[str, float]]:
         """MSE between predicted and expert actions: a scalar, or (B,) with reduction="none"."""
-        per_sample = F.mse_loss(self.net(batch[self.config.obs_key]), batch[ACTION], reduction="none").mean(
-            -1
-        )
+        target = batch[ACTION]
+        if self.config.action_std_scaling:
+            target = target / (self.action_std + 1e-8)
+        per_sample = F.mse_loss(self.net(batch[self.config.obs_key]), target, reduction="none").mean(-1)
         mse = per_sample.mean()
         return (per_sample if reduction == "none" else mse), {"mse": mse.item()}
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        return self.net(batch[self.config.obs_key])
+        action = self.net(batch[self.config.obs_key])
+        if self.config.action_std_scaling:
+            action = action.clamp(-1.0, 1.0) * self.action_std
+        return action
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
