@@ -10,9 +10,11 @@ finished, so the sweep resumes it from there on another machine; for a finished 
 `eval_info.json`, `pretrained_model/{train_config,training_summary,provenance}.json`, the `last`
 link); the finished runs of the `--weights` method (default drail, the zoo's source) keep their
 policy and reward model too, without the optimizer state. With `--max_checkpoint_mb`, an
-unfinished run whose last checkpoint is larger keeps only its `metrics.jsonl`: on another
-machine it starts again from the beginning, which is cheaper than committing the checkpoint
-when the run is young.
+unfinished run whose last checkpoint is larger is saved without its reward model's optimizer
+state (`training_state/reward_model/`, twice the reward model's size under Adam) when that
+brings it under the limit: on another machine the run resumes from that checkpoint with a fresh
+reward-model optimizer, which its `provenance.json` records (`fresh_optimizers`). Still over the
+limit, it keeps only its `metrics.jsonl` and starts again from the beginning there.
 Older checkpoints are dropped. `restore` copies a saved tree into a sweep folder, never over a
 run folder that has a later checkpoint than the saved one.
 """
@@ -53,14 +55,26 @@ def save_run(run: Path, dest: Path, keep_weights: bool, max_checkpoint_mb: float
         shutil.copy2(run / "metrics.jsonl", dest / "metrics.jsonl")
     if last is None:
         return f"{state.value}: no checkpoint"
+    target = dest / "checkpoints" / last.name
     if state is not RunState.FINISHED and max_checkpoint_mb is not None:
         size = folder_mb(last)
         if size > max_checkpoint_mb:
-            return (
-                f"{state.value}: checkpoint {last.name} ({size:.0f} MB) is over --max_checkpoint_mb "
-                f"{max_checkpoint_mb:g}: only metrics.jsonl saved (on another machine the run starts again)"
+            optimizer = last / "training_state" / "reward_model"
+            lighter = size - folder_mb(optimizer) if optimizer.is_dir() else size
+            over = f"checkpoint {last.name} ({size:.0f} MB) is over --max_checkpoint_mb {max_checkpoint_mb:g}"
+            if lighter > max_checkpoint_mb:
+                return f"{state.value}: {over}: only metrics.jsonl saved (on another machine the run starts again)"
+            shutil.copytree(
+                last,
+                target,
+                symlinks=True,
+                ignore=lambda d, names: ["reward_model"] if Path(d) == optimizer.parent else [],
             )
-    target = dest / "checkpoints" / last.name
+            (dest / "checkpoints" / "last").symlink_to(last.name)
+            return (
+                f"{state.value}: {over}: saved without the reward model's optimizer state ({lighter:.0f} MB; "
+                "on another machine it resumes with a fresh one)"
+            )
     if state is RunState.FINISHED and not keep_weights:
         (target / "pretrained_model").mkdir(parents=True)
         shutil.copy2(last / "eval_info.json", target / "eval_info.json")

@@ -93,3 +93,35 @@ def test_a_large_unfinished_checkpoint_is_left_out_on_request(tmp_path, capsys):
     # Under the limit, the checkpoint is saved whole as before.
     assert module.main(["save", str(sweep), str(tmp_path / "whole"), "--max_checkpoint_mb=10"]) == 0
     assert run_state(tmp_path / "whole" / "maze" / "drail" / "seed1") is RunState.RESUMABLE
+
+
+def test_an_over_limit_checkpoint_is_saved_without_the_reward_optimizer_when_that_fits(tmp_path, capsys):
+    module = sweep_state()
+    sweep = tmp_path / "sweep"
+    run = sweep / "ant_reach" / "drail" / "seed1"
+    two_checkpoint_run(run, finished=False)
+    last = run / "checkpoints" / "000002000"
+    for name in ("policy", "reward_model"):
+        (last / "training_state" / name).mkdir()
+        (last / "training_state" / name / "optimizer_param_groups.json").write_text("[]")
+    (last / "training_state" / "reward_model" / "optimizer_state.safetensors").write_bytes(bytes(3 * 2**20))
+    (last / "reward_model" / "model.safetensors").write_bytes(bytes(2**20 + 2**19))  # 1.5 MB
+    saved = tmp_path / "saved"
+    assert module.main(["save", str(sweep), str(saved), "--max_checkpoint_mb=2"]) == 0
+    out = capsys.readouterr().out
+    assert (
+        "checkpoint 000002000 (5 MB) is over --max_checkpoint_mb 2: saved without the reward model's optimizer"
+        in out
+    )
+    kept = last_checkpoint(saved / "ant_reach" / "drail" / "seed1")
+    assert kept is not None and kept.name == "000002000"
+    assert not (kept / "training_state" / "reward_model").exists()
+    assert (kept / "training_state" / "policy" / "optimizer_param_groups.json").is_file()
+    assert (kept / "reward_model" / "model.safetensors").stat().st_size == 2**20 + 2**19
+    assert run_state(saved / "ant_reach" / "drail" / "seed1") is RunState.RESUMABLE
+    # Restored, the run resumes from it (the trainer starts a fresh reward-model optimizer).
+    assert module.main(["restore", str(saved), str(tmp_path / "restored")]) == 0
+    assert "ant_reach/drail/seed1: restored 000002000" in capsys.readouterr().out
+    # Over the limit even without it: metrics only, as before.
+    assert module.main(["save", str(sweep), str(tmp_path / "tiny"), "--max_checkpoint_mb=1"]) == 0
+    assert "only metrics.jsonl saved" in capsys.readouterr().out

@@ -102,6 +102,35 @@ def test_resume_continues_exactly(maze_dataset, tmp_path):
     assert reproducible_metrics(interrupted / "metrics.jsonl") == expected
 
 
+def test_resume_without_the_reward_optimizer_state_starts_it_fresh_and_says_so(
+    maze_dataset, tmp_path, caplog
+):
+    """A checkpoint carried to another machine without `training_state/reward_model/`
+    (`scripts/sweep_state.py --max_checkpoint_mb`) resumes: the policy's optimizer and the loop
+    continue, the reward model's Adam starts again, and the new provenance segment names it."""
+    full = train(tiny_config(maze_dataset, tmp_path / "full", **LONG_ITERATIONS))
+    carried = tmp_path / "carried"
+    shutil.copytree(tmp_path / "full", carried, symlinks=True)
+    shutil.rmtree(carried / "checkpoints" / "000006144")
+    (carried / "checkpoints" / "last").unlink()
+    (carried / "checkpoints" / "last").symlink_to("000004096")
+    shutil.rmtree(carried / "checkpoints" / "000004096" / "training_state" / "reward_model")
+    with caplog.at_level("WARNING"):
+        resumed = train(tiny_config(maze_dataset, carried, resume="true", **LONG_ITERATIONS))
+    assert "holds no state for the reward_model optimizer: it starts fresh" in caplog.text
+    assert resumed.checkpoint.name == "000006144"
+    segments = json.loads((resumed.checkpoint / "pretrained_model" / "provenance.json").read_text())[
+        "segments"
+    ]
+    assert [s["started_at"]["env_steps"] for s in segments] == [0, 4096]
+    assert "fresh_optimizers" not in segments[0] and segments[1]["fresh_optimizers"] == ["reward_model"]
+    # The reward model trained on from its saved weights with another optimizer state.
+    ra = load_file(str(full.checkpoint / "reward_model" / "model.safetensors"))
+    rb = load_file(str(resumed.checkpoint / "reward_model" / "model.safetensors"))
+    assert not all(torch.equal(ra[k], rb[k]) for k in ra)
+    assert (resumed.checkpoint / "training_state" / "reward_model" / "optimizer_state.safetensors").is_file()
+
+
 def test_failed_checkpoint_write_keeps_last(maze_dataset, tmp_path, monkeypatch):
     from lerobot_drail.runs import checkpoint as ckpt
 

@@ -28,7 +28,7 @@ import os
 import shlex
 import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -45,6 +45,7 @@ from lerobot.utils.constants import (
     LAST_CHECKPOINT_LINK,
     OBS_IMAGE,
     OBS_STATE,
+    OPTIMIZER_STATE,
     POLICY_POSTPROCESSOR_DEFAULT_NAME,
     POLICY_PREPROCESSOR_DEFAULT_NAME,
     PRETRAINED_MODEL_DIR,
@@ -76,6 +77,9 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 REWARD_MODEL_DIR = "reward_model"
+# Optimizers whose state a checkpoint carried to another machine may lack (the reward model's
+# Adam moments, the bulk of a large checkpoint): such a resume starts them fresh.
+CARRIED_WITHOUT = ("reward_model",)
 TRAINING_SUMMARY = "training_summary.json"
 PROVENANCE = "provenance.json"
 EVAL_INFO = "eval_info.json"
@@ -302,7 +306,9 @@ def resume_hint(run_dir: Path) -> str:
 
 def check_resume_checkpoint(checkpoint: Path, optimizers: list[str], reward_model: bool) -> None:
     """Every file a resume reads is present and readable (`CorruptFileError` otherwise),
-    checked before anything is loaded."""
+    checked before anything is loaded. The reward model's optimizer state may be absent as a
+    whole (a checkpoint carried without it, see `missing_optimizer_states`); present, it is
+    checked like the rest."""
     required = [
         f"{PRETRAINED_MODEL_DIR}/{CONFIG_NAME}",
         f"{PRETRAINED_MODEL_DIR}/{SAFETENSORS_SINGLE_FILE}",
@@ -310,8 +316,12 @@ def check_resume_checkpoint(checkpoint: Path, optimizers: list[str], reward_mode
         f"{TRAINING_STATE_DIR}/{RNG_STATE}",
         f"{TRAINING_STATE_DIR}/{LOOP_TENSORS}",
         f"{TRAINING_STATE_DIR}/{LOOP_STATE}",
-        *(f"{TRAINING_STATE_DIR}/{name}" for name in optimizers),
     ]
+    for name in optimizers:
+        if name not in missing_optimizer_states(checkpoint, [name]):
+            required.append(f"{TRAINING_STATE_DIR}/{name}/{OPTIMIZER_STATE}")
+        elif name not in CARRIED_WITHOUT:
+            required.append(f"{TRAINING_STATE_DIR}/{name}")
     if reward_model:
         required += [f"{REWARD_MODEL_DIR}/{CONFIG_NAME}", f"{REWARD_MODEL_DIR}/{SAFETENSORS_SINGLE_FILE}"]
     check_folder(checkpoint, tuple(required))
@@ -420,12 +430,23 @@ def load_loop_tensors(training_state: Path) -> dict[str, torch.Tensor]:
     return load_file(str(path))
 
 
+def missing_optimizer_states(checkpoint: Path, names: Iterable[str]) -> list[str]:
+    """The optimizers among `names` that `checkpoint` holds no state folder for: one carried to
+    another machine without them (`scripts/sweep_state.py --max_checkpoint_mb`). They resume
+    fresh."""
+    training_state = checkpoint / TRAINING_STATE_DIR
+    return [name for name in names if not (training_state / name).is_dir()]
+
+
 def load_training_state(
     checkpoint: Path, optimizers: dict[str, torch.optim.Optimizer], keys: tuple[str, ...] = ()
 ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """Restore optimizers and RNG in place; return the loop's tensors and JSON state (which
-    must hold `keys`)."""
+    must hold `keys`). An optimizer whose state is missing (`missing_optimizer_states`) is left
+    as it is."""
     training_state = checkpoint / TRAINING_STATE_DIR
+    missing = set(missing_optimizer_states(checkpoint, optimizers))
+    optimizers = {name: opt for name, opt in optimizers.items() if name not in missing}
     state_path = training_state / LOOP_STATE
     state = read_json(state_path)
     missing = [k for k in keys if not isinstance(state, dict) or k not in state]

@@ -245,24 +245,37 @@ def _run(cfg: TrainConfig, make_loop: Callable[[TrainConfig, TaskSpec], Training
         loop.close()
 
 
-def _resume(loop: TrainingLoop, cfg: TrainConfig, run_dir: Path, checkpoint: Path) -> tuple[float, Any]:
-    """Restore `loop` from `checkpoint`; returns the run's wall time so far and its last eval."""
+def _resume(
+    loop: TrainingLoop, cfg: TrainConfig, run_dir: Path, checkpoint: Path
+) -> tuple[float, Any, list[str]]:
+    """Restore `loop` from `checkpoint`; returns the run's wall time so far, its last eval and
+    the optimizers that start fresh (their state was not carried with the checkpoint)."""
     ckpt.check_same_config(checkpoint, cfg)
     ckpt.load_weights_into(loop.policy, checkpoint / ckpt.PRETRAINED_MODEL_DIR)
     if loop.reward_model is not None:
         ckpt.load_weights_into(loop.reward_model, checkpoint / ckpt.REWARD_MODEL_DIR)
+    fresh = ckpt.missing_optimizer_states(checkpoint, loop.optimizers)
+    if fresh:
+        logger.warning(
+            "%s holds no state for the %s optimizer: it starts fresh (recorded in provenance.json)",
+            checkpoint,
+            " and ".join(fresh),
+        )
     tensors, state = ckpt.load_training_state(
         checkpoint, loop.optimizers, keys=(loop.unit, "wall_time_s", *loop.state_keys)
     )
     loop.load_state_dict(tensors, state)
     loop.done = state[loop.unit]
     logger.info("resuming %s from %s (%s %d)", run_dir, checkpoint.name, loop.unit, loop.done)
-    return state["wall_time_s"], state.get("last_eval")
+    return state["wall_time_s"], state.get("last_eval"), fresh
 
 
-def run_provenance(cfg: TrainConfig, loop: TrainingLoop, resume_from: Path | None) -> dict[str, Any]:
+def run_provenance(
+    cfg: TrainConfig, loop: TrainingLoop, resume_from: Path | None, fresh_optimizers: list[str] = ()
+) -> dict[str, Any]:
     """The provenance saved with the run's checkpoints (`lerobot_drail.runs.provenance`): the segments
-    of the checkpoint it resumes, then the one starting now."""
+    of the checkpoint it resumes, then the one starting now (with `fresh_optimizers`, those
+    whose state the resumed checkpoint did not hold)."""
     earlier = None if resume_from is None else ckpt.read_provenance(resume_from / ckpt.PRETRAINED_MODEL_DIR)
     expert = loop.expert
     now = provenance.segment(
@@ -271,6 +284,8 @@ def run_provenance(cfg: TrainConfig, loop: TrainingLoop, resume_from: Path | Non
         None if expert is None else Path(expert.root or cfg.dataset.root),
         None if expert is None else expert.repo_id,
     )
+    if fresh_optimizers:
+        now["fresh_optimizers"] = list(fresh_optimizers)
     return provenance.with_segment(earlier, now)
 
 
@@ -360,13 +375,13 @@ class _RunOutputs:
 def _train_loop(
     cfg: TrainConfig, task: TaskSpec, loop: TrainingLoop, run_dir: Path, resume_from: Path | None
 ) -> TrainResult:
-    wall_offset, last_eval = 0.0, None
+    wall_offset, last_eval, fresh = 0.0, None, []
     if resume_from is not None:
-        wall_offset, last_eval = _resume(loop, cfg, run_dir, resume_from)
+        wall_offset, last_eval, fresh = _resume(loop, cfg, run_dir, resume_from)
     elif cfg.init_from is not None:
         loop.init_from(Path(cfg.init_from))
     run_dir.mkdir(parents=True, exist_ok=True)
-    out = _RunOutputs(cfg, task, loop, run_dir, wall_offset, run_provenance(cfg, loop, resume_from))
+    out = _RunOutputs(cfg, task, loop, run_dir, wall_offset, run_provenance(cfg, loop, resume_from, fresh))
     out.last_eval = last_eval
     bar = tqdm(
         total=loop.steps(loop.n_units),
