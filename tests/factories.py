@@ -186,7 +186,8 @@ def assert_resumes_exactly(
 
 def assert_lerobot_env_config(task, noise: float) -> None:
     """The task's LeRobot `EnvConfig` (type, gym id, fps, noise passed to the env, features) and its
-    gym id: the first observation is the raw env's, and a step reports `is_success`."""
+    gym id: the first observation is the raw env's at the training options, and a step reports
+    `is_success`."""
     import gymnasium as gym
     import numpy as np
     from lerobot.envs.configs import EnvConfig
@@ -201,7 +202,7 @@ def assert_lerobot_env_config(task, noise: float) -> None:
     assert cfg.features_map["agent_pos"] == "observation.state"
     env = gym.make(task.gym_id, render_mode=None)
     obs, _ = env.reset(seed=2, options={"lerobot_new_rollout": True})
-    raw, _ = task.make_env(noise=noise).reset(seed=2)
+    raw, _ = task.make_env(**{**task.train_options, "noise": noise}).reset(seed=2)
     np.testing.assert_array_equal(obs["agent_pos"], raw)
     assert env.unwrapped.noise == noise
     assert env.get_wrapper_attr("_max_episode_steps") == task.horizon

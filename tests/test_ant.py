@@ -34,8 +34,10 @@ def test_registry():
         "ant",
     )
     assert TASK.success_metric and TASK.make_expert is not None and TASK.default_transitions == 10000
-    assert TASK.record_options == {"noise": 0.0, "end_on_success": True} and TASK.train_options == {
+    assert TASK.record_options == {"noise": 0.0, "end_on_success": True, "contact_forces": False}
+    assert TASK.train_options == {
         "noise": 0.03,
+        "contact_forces": False,
         "ctrl_cost": CTRL_COST,
         "flip_termination": False,
         "flip_penalty": 0.0,
@@ -67,6 +69,27 @@ def test_observation_layout():
         np.testing.assert_allclose(obs[GOAL_SLICE], env.goal - d.qpos[:2], atol=1e-5)
         touched += np.any(contact != 0)
     assert touched > 0  # the feet touch the floor: the contact entries are live
+
+
+def test_contact_forces_off_zeroes_only_the_contact_entries():
+    """The paper's runs saw no contact forces (mujoco-py 2.1 leaves `cfrc_ext` at 0 without force
+    sensors): with `contact_forces: false` those entries are 0 and nothing else changes."""
+    assert TASK.train_options["contact_forces"] is False and TASK.record_options["contact_forces"] is False
+    live, off = AntReachEnv(noise=0.03), AntReachEnv(noise=0.03, contact_forces=False)
+    a, _ = live.reset(seed=4)
+    b, _ = off.reset(seed=4)
+    rng = np.random.default_rng(0)
+    others = np.ones(107, dtype=bool)
+    others[CONTACT_SLICE] = False
+    touched = 0
+    for _ in range(20):
+        assert np.all(b[CONTACT_SLICE] == 0) and np.array_equal(a[others], b[others])
+        np.testing.assert_array_equal(off.with_contact_forces(b), a)
+        touched += np.any(a[CONTACT_SLICE] != 0)
+        action = rng.uniform(-1, 1, 8)
+        a, *_ = live.step(action)
+        b, *_ = off.step(action)
+    assert touched > 0  # there were contact forces to leave out
 
 
 def test_goal_on_upper_half_circle():

@@ -60,10 +60,11 @@ def test_the_shipped_expert_acts_through_the_element_of_its_episode():
 
     task = get_task("ant_reach")
     expert = task.make_expert()
-    obs, _ = AntReachEnv().reset(seed=7)
+    env = AntReachEnv()
+    obs, _ = env.reset(seed=7)
     with pytest.raises(RuntimeError, match="reset"):
         expert.act(obs)
-    expert.reset(None, obs)
+    expert.reset(env, obs)
     element = element_for_goal(obs)
     plain = PolicyExpert("ant_reach")  # the same policy without the symmetry
     np.testing.assert_allclose(expert.act(obs), element.action_back(plain.act(element.observation(obs))))
@@ -79,5 +80,7 @@ def test_convert_records_ant_reach_demonstrations_with_the_shipped_expert(tmp_pa
     convert.main([f"--root={root}", "--task=ant_reach", "--n_episodes=2"])
     data = load_expert_transitions(root, task=get_task("ant_reach"))
     assert data.n_episodes == 2 and data.obs.shape[1] == 107
+    # the expert acts on live contact forces; the demonstrations hold the learners' view: none
+    assert bool((data.obs[:, 27:105] == 0).all()) and bool((data.obs[:, 13:27] != 0).any())
     card = (root / "README.md").read_text()
     assert "eight symmetries" in card and "{" not in card.split("---", 2)[2].split("## Regenerate")[0]

@@ -6,7 +6,7 @@ task: ant_reach
 total_env_steps: 10000000
 seed: 1
 reward_model: null
-env_options: {noise: 0.0, end_on_success: true}   # as the expert was trained: episodes end on success
+env_options: {noise: 0.0, end_on_success: true, contact_forces: true}   # as the expert was trained: episodes end on success, live contact forces
 policy:
   type: ppo
   hidden_dims: [256, 256]

@@ -38,7 +38,9 @@ class PolicyExpert:
     `lerobot_drail.tasks.ant_symmetry.element_for_goal`), the policy acts on the mapped copy
     of every observation of that episode and its action is mapped back; `symmetry_note` says so
     in dataset cards; `success_metric` (the task's) says whether its summary quotes the success
-    rate."""
+    rate. With `observe`, a function of the env and its observation that returns the observation
+    the policy was trained on (e.g. AntReach's contact forces, which the task's observation
+    leaves out), the policy acts on that instead."""
 
     def __init__(
         self,
@@ -49,6 +51,7 @@ class PolicyExpert:
         symmetry: Callable[[np.ndarray], Any] | None = None,
         symmetry_note: str = "",
         success_metric: bool = True,
+        observe: Callable[[Any, np.ndarray], np.ndarray] | None = None,
     ):
         from lerobot_drail.policies.ppo.modeling_ppo import PPOPolicy
 
@@ -68,6 +71,8 @@ class PolicyExpert:
         self.symmetry = symmetry
         self.symmetry_note = symmetry_note
         self.success_metric = success_metric
+        self.observe = observe
+        self._env: Any = None
         self._episode_map: Any = None
 
     @property
@@ -86,10 +91,20 @@ class PolicyExpert:
         )
 
     def reset(self, env: Any, obs: np.ndarray) -> None:
+        self._env = env
+        obs = self._observed(obs)
         self._episode_map = self.symmetry(obs) if self.symmetry is not None else None
+
+    def _observed(self, obs: np.ndarray) -> np.ndarray:
+        if self.observe is None:
+            return obs
+        if self._env is None:
+            raise RuntimeError("this expert reads its observation from the env: call reset() first")
+        return self.observe(self._env, obs)
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
+        obs = self._observed(obs)
         if self.symmetry is not None:
             if self._episode_map is None:
                 raise RuntimeError(
@@ -110,9 +125,10 @@ def policy_expert(
     symmetry: Callable[[np.ndarray], Any] | None = None,
     symmetry_note: str = "",
     success_metric: bool = True,
+    observe: Callable[[Any, np.ndarray], np.ndarray] | None = None,
 ) -> Callable[..., PolicyExpert]:
     """The `TaskSpec.make_expert` of a task whose expert is a committed trained policy
-    (`symmetry`, `symmetry_note`, `success_metric`: as in `PolicyExpert`)."""
+    (`symmetry`, `symmetry_note`, `success_metric`, `observe`: as in `PolicyExpert`)."""
 
     def make(seed: int = 0, stochastic: bool = False, path: str | Path | None = None) -> PolicyExpert:
         return PolicyExpert(
@@ -123,6 +139,7 @@ def policy_expert(
             symmetry=symmetry,
             symmetry_note=symmetry_note,
             success_metric=success_metric,
+            observe=observe,
         )
 
     return make

@@ -22,11 +22,16 @@ Observation (107, float32), in this order:
            (hip_1, ankle_1, ..., hip_4, ankle_4),
 * [13:27]  qvel: torso linear velocity (3), torso angular velocity (3), 8 joint velocities,
 * [27:105] MuJoCo `cfrc_ext` of the 13 bodies (world body excluded, it is always 0), 6 each
-           (torque x, y, z, force x, y, z), clipped to [-1, 1],
+           (torque x, y, z, force x, y, z), clipped to [-1, 1]; all 0 with option
+           `contact_forces: false`, as in the paper's runs (below),
 * [105:107] goal - torso xy.
 
 The original task's 132 dimensions come from a goal body with its own free joint in the model;
-its qpos, qvel and contact entries carry no information beyond the goal-relative pair.
+its qpos, qvel and contact entries carry no information beyond the goal-relative pair. Its
+contact entries are all 0 in the paper's runs: mujoco-py 2.1 on MuJoCo 2.1 fills `cfrc_ext` only
+through `mj_rnePostConstraint`, which MuJoCo 2.x calls only for force sensors, and the original's
+ant.xml has none. The task's training and recording options set `contact_forces: false` to
+match; the expert, trained on live contact forces, still acts on them (`with_contact_forces`).
 Action (8): motor commands in [-1, 1] (gear 150) in ant.xml's actuator order: hip_4, ankle_4,
 hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3.
 
@@ -134,9 +139,11 @@ class AntReachEnv(TaskEnv):
         end_on_success: bool = False,
         goal_angles: tuple[float, float] = GOAL_ANGLES_DEG,
         noise_range: tuple[float, float] | None = None,
+        contact_forces: bool = True,
         render_mode: str | None = None,
     ):
         self.noise = check_noise(noise)
+        self.contact_forces = bool(contact_forces)
         self.noise_range = None if noise_range is None else check_noise_range(noise_range)
         self.goal_angles = check_goal_angles(goal_angles)
         self.end_on_success = bool(end_on_success)
@@ -188,9 +195,17 @@ class AntReachEnv(TaskEnv):
         obs, data = self._obs, self.data
         obs[0:13] = data.qpos[2:]
         obs[13:27] = data.qvel
-        np.clip(data.cfrc_ext[1:], -1.0, 1.0, out=self._contact)
+        if self.contact_forces:
+            np.clip(data.cfrc_ext[1:], -1.0, 1.0, out=self._contact)
         obs[GOAL_SLICE] = self.goal - data.qpos[:2]
         return obs
+
+    def with_contact_forces(self, obs: np.ndarray) -> np.ndarray:
+        """A copy of this env's latest observation `obs` with its contact entries filled from the
+        simulation, whatever `contact_forces` says (for a policy trained on them)."""
+        full = np.array(obs, dtype=np.float32)
+        full[CONTACT_SLICE] = np.clip(self.data.cfrc_ext[1:], -1.0, 1.0).ravel()
+        return full
 
     def _reset_sim(self, options: dict[str, Any] | None) -> np.ndarray:
         mujoco.mj_resetData(self.model, self.data)
@@ -258,7 +273,7 @@ class AntReachBatchedEnv(BatchedEnv):
     observations for the whole batch in numpy, with the env's operations in the env's order (the
     control cost's dot product stays per env: BLAS may sum it in another order than numpy).
     Resets, states and rendering stay the envs' own; each env's options (`ctrl_cost`,
-    `flip_termination`, `flip_penalty`, `end_on_success`) are its own. Results are bit for bit
+    `flip_termination`, `flip_penalty`, `end_on_success`, `contact_forces`) are its own. Results are bit for bit
     those of `BatchedEnv` (tested over whole episodes).
     """
 
@@ -274,6 +289,7 @@ class AntReachBatchedEnv(BatchedEnv):
         self._flip_termination = np.array([env.flip_termination for env in self.ant_envs])
         self._flip_penalty = np.array([env.flip_penalty for env in self.ant_envs])
         self._end_on_success = np.array([env.end_on_success for env in self.ant_envs])
+        self._contact_forces = np.array([env.contact_forces for env in self.ant_envs])
         self._models = [env.model for env in self.ant_envs]
         self._datas = [env.data for env in self.ant_envs]
         # MjData's arrays never move: keep views of them instead of re-fetching every step.
@@ -327,6 +343,7 @@ class AntReachBatchedEnv(BatchedEnv):
         obs64[:, 0:13] = qpos[:, 2:]
         obs64[:, 13:27] = qvel
         obs64[:, CONTACT_SLICE] = np.clip(cfrc[:, 1:], -1.0, 1.0).reshape(self.num_envs, -1)
+        obs64[~self._contact_forces, CONTACT_SLICE] = 0.0
         obs64[:, GOAL_SLICE] = goal - qpos[:, :2]
         obs = obs64.astype(self._obs.dtype)
         final_obs = obs.copy()
@@ -352,6 +369,7 @@ ANT_REACH = register_task(
         # into the 45-degree sector where the trained policy is best (tasks/ant_symmetry.py).
         make_expert=policy_expert(
             "ant_reach",
+            observe=lambda env, obs: env.unwrapped.with_contact_forces(obs),
             symmetry=element_for_goal,
             symmetry_note="acting through the ant's eight symmetries, which turn each episode's goal "
             "direction into the 135-180 degree sector where the policy is best",
@@ -360,9 +378,12 @@ ANT_REACH = register_task(
         # The paper records demonstrations without noise and trains at 0.03. The recorded
         # demonstrations end on their first success (the authors' run the full 50 steps and
         # their learners cut them there; an open difference for BC, docs/protocol-audit.md).
-        record_options={"noise": 0.0, "end_on_success": True},
+        # The paper's runs saw no contact forces (all 0, see the module): neither do the learners
+        # nor the recorded demonstrations.
+        record_options={"noise": 0.0, "end_on_success": True, "contact_forces": False},
         train_options={
             "noise": 0.03,
+            "contact_forces": False,
             "ctrl_cost": CTRL_COST,
             "flip_termination": False,
             "flip_penalty": 0.0,
