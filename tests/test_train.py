@@ -79,14 +79,18 @@ def test_training_writes_lerobot_run_folder(maze_dataset, tmp_path):
 LONG_ITERATIONS = {"ppo.n_steps": 256, "total_env_steps": 3 * 8 * 256, "save_every_env_steps": 8 * 256}
 
 
+def interrupted_copy(run, dest):
+    """A copy of `run` as if interrupted after its second iteration: checkpoint 3 gone, `last` at 2."""
+    shutil.copytree(run, dest, symlinks=True)
+    shutil.rmtree(dest / "checkpoints" / "000006144")
+    (dest / "checkpoints" / "last").unlink()
+    (dest / "checkpoints" / "last").symlink_to("000004096")
+    return dest
+
+
 def test_resume_continues_exactly(maze_dataset, tmp_path):
     full = train(tiny_config(maze_dataset, tmp_path / "full", **LONG_ITERATIONS))
-    # Simulate an interruption after the second iteration: keep only the first two checkpoints.
-    interrupted = tmp_path / "interrupted"
-    shutil.copytree(tmp_path / "full", interrupted, symlinks=True)
-    shutil.rmtree(interrupted / "checkpoints" / "000006144")
-    (interrupted / "checkpoints" / "last").unlink()
-    (interrupted / "checkpoints" / "last").symlink_to("000004096")
+    interrupted = interrupted_copy(tmp_path / "full", tmp_path / "interrupted")
     resumed = train(tiny_config(maze_dataset, interrupted, resume="true", **LONG_ITERATIONS))
     a, b = policy_weights(full.checkpoint), policy_weights(resumed.checkpoint)
     assert a.keys() == b.keys()
@@ -109,11 +113,7 @@ def test_resume_without_the_reward_optimizer_state_starts_it_fresh_and_says_so(
     (`scripts/sweep_state.py --max_checkpoint_mb`) resumes: the policy's optimizer and the loop
     continue, the reward model's Adam starts again, and the new provenance segment names it."""
     full = train(tiny_config(maze_dataset, tmp_path / "full", **LONG_ITERATIONS))
-    carried = tmp_path / "carried"
-    shutil.copytree(tmp_path / "full", carried, symlinks=True)
-    shutil.rmtree(carried / "checkpoints" / "000006144")
-    (carried / "checkpoints" / "last").unlink()
-    (carried / "checkpoints" / "last").symlink_to("000004096")
+    carried = interrupted_copy(tmp_path / "full", tmp_path / "carried")
     shutil.rmtree(carried / "checkpoints" / "000004096" / "training_state" / "reward_model")
     with caplog.at_level("WARNING"):
         resumed = train(tiny_config(maze_dataset, carried, resume="true", **LONG_ITERATIONS))
