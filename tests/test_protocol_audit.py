@@ -66,7 +66,21 @@ AUDITED = [
     ("sine/gail", "policy.optimizer_lr", 1e-6),
     ("sine/gail", "ppo.n_epochs", 10),
     ("sine/gail", "ppo.entropy_coef", 1e-3),
-    ("sine/gail", "reward_model.hidden_dims", [64, 64, 64, 64]),
+    ("sine/gail", "reward_model.hidden_dims", [64] * 5),
+    # GAIL / GAIL-GP / WAIL discriminators (rlf InjectNet): a tanh input layer, then discrim-depth
+    # tanh layers (default 4; 3 on FetchPick and HandRotate, 128 wide there), a linear output.
+    *[
+        (f"{t}/{m}", "reward_model.hidden_dims", [width] * layers)
+        for t, width, layers in (
+            ("maze", 64, 5),
+            ("fetch_push", 64, 5),
+            ("fetch_pick", 64, 4),
+            ("hand_rotate", 128, 4),
+            ("ant_reach", 64, 5),
+            ("walker", 64, 5),
+        )
+        for m in ("gail", "gail_gp", "wail")
+    ],
     # Which action PPO and the discriminator see (--clip-actions): clipped on Walker only.
     *[(f"walker/{m}", "ppo.clip_actions", True) for m in ("drail", "diffail", "gail", "gail_gp", "wail")],
     *[

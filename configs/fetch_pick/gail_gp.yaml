@@ -13,9 +13,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: gail_gp
-  # The table's "4 layers, hidden 64" counts Linear layers of the tanh MLP (its PPO rows say
-  # "3 layers, hidden 64" = 2 hidden layers per method-facts), so 3 hidden layers of 64.
-  hidden_dims: [64, 64, 64]
+  # The original's discriminator (rlf InjectNet): a tanh input layer, then discrim-depth
+  # (3 in the run config) tanh layers, a linear output; the paper's table counts 4 hidden layers.
+  hidden_dims: [64, 64, 64, 64]
   learning_rate: 0.00001    # eta_phi, constant
   batch_size: 128
   disc_epochs: 10            # the original run config: n-gail-epochs 10 (matters only with fewer expert transitions than a rollout)

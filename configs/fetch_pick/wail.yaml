@@ -12,8 +12,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: wail
-  # Same tanh MLP as GAIL's discriminator, no sigmoid (see gail.yaml).
-  hidden_dims: [64, 64, 64]
+  # The original's critic (rlf InjectNet, no sigmoid): a tanh input layer, then discrim-depth
+  # (3 in the run config) tanh layers, a linear output; the paper's table counts 4 hidden layers.
+  hidden_dims: [64, 64, 64, 64]
   optimizer: rmsprop
   learning_rate: 0.0001    # eta_phi, constant
   epsilon: 0.0       # no transport regulariser on FetchPick

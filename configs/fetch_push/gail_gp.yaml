@@ -13,9 +13,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: gail_gp
-  # The table's "5 layers, hidden 64" counts Linear layers of the tanh MLP (its PPO rows say
-  # "3 layers, hidden 64" = 2 hidden layers per method-facts), so 4 hidden layers of 64.
-  hidden_dims: [64, 64, 64, 64]
+  # The original's discriminator (rlf InjectNet): a tanh input layer, then discrim-depth
+  # (the default 4) tanh layers, a linear output; the paper's table counts 5 hidden layers.
+  hidden_dims: [64, 64, 64, 64, 64]
   learning_rate: 0.000008    # eta_phi, constant
   batch_size: 128
   normalize_reward: true    # FetchPush: divided by the running return std (method-facts states it for DRAIL; the paper leaves the baselines open, we use the task's choice)

@@ -11,8 +11,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: gail
-  # The table's "4 layers, hidden 128" counts the Linear layers of the tanh MLP, so 3 hidden layers of 128.
-  hidden_dims: [128, 128, 128]
+  # The original's discriminator (rlf InjectNet): a tanh input layer, then discrim-depth
+  # (3 in the run config) tanh layers, a linear output; the paper's table counts 4 hidden layers.
+  hidden_dims: [128, 128, 128, 128]
   learning_rate: 0.0001      # eta_phi, constant
   batch_size: 128
   disc_epochs: 5            # the original run config: n-gail-epochs 5 (matters only with fewer expert transitions than a rollout)

@@ -11,8 +11,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: wail
-  # Same tanh MLP as GAIL's discriminator, no sigmoid.
-  hidden_dims: [128, 128, 128]
+  # The original's critic (rlf InjectNet, no sigmoid): a tanh input layer, then discrim-depth
+  # (3 in the run config) tanh layers, a linear output; the paper's table counts 4 hidden layers.
+  hidden_dims: [128, 128, 128, 128]
   optimizer: rmsprop
   learning_rate: 0.0001      # eta_phi, constant
   epsilon: 0.0    # L2 transport regulariser (architecture table and method-facts agree)

@@ -10,8 +10,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: wail
-  # Same tanh MLP as GAIL's discriminator, no sigmoid: 2 hidden layers of 64 (see gail.yaml).
-  hidden_dims: [64, 64]
+  # The original's critic (rlf InjectNet, no sigmoid): a tanh input layer, then discrim-depth
+  # (the default 4) tanh layers, a linear output; the paper's table counts 5 hidden layers.
+  hidden_dims: [64, 64, 64, 64, 64]
   optimizer: rmsprop
   learning_rate: 0.00001    # eta_phi, constant
   epsilon: 0.0              # no transport regulariser on Maze

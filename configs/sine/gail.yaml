@@ -12,7 +12,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: gail
-  hidden_dims: [64, 64, 64, 64]   # the original GAIL defaults discrim-depth 4, width 64 (as on FetchPush)
+  # The original's discriminator (rlf InjectNet): a tanh input layer, then discrim-depth
+  # (the default 4) tanh layers, a linear output; the paper's table counts 5 hidden layers.
+  hidden_dims: [64, 64, 64, 64, 64]
   learning_rate: 0.001      # eta_phi, constant (the original run config: disc-lr 1e-3)
   batch_size: 128
   # The reward-return normalisation is listed for DRAIL on Sine; the same is used here so that

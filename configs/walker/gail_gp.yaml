@@ -11,8 +11,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: gail_gp
-  # The table's "5 layers, hidden 64" counts the Linear layers of the tanh MLP, so 4 hidden layers of 64.
-  hidden_dims: [64, 64, 64, 64]
+  # The original's discriminator (rlf InjectNet): a tanh input layer, then discrim-depth
+  # (the default 4) tanh layers, a linear output; the paper's table counts 5 hidden layers.
+  hidden_dims: [64, 64, 64, 64, 64]
   learning_rate: 5e-07      # eta_phi, constant
   batch_size: 128
   state_only: true    # Walker's GAIL discriminator sees the state only (method-facts section 2)

@@ -11,8 +11,9 @@ policy:
   grad_clip_norm: 0.5       # PPO gradient-norm clip
 reward_model:
   type: wail
-  # Same tanh MLP as GAIL's discriminator, no sigmoid.
-  hidden_dims: [64, 64, 64, 64]
+  # The original's critic (rlf InjectNet, no sigmoid): a tanh input layer, then discrim-depth
+  # (the default 4) tanh layers, a linear output; the paper's table counts 5 hidden layers.
+  hidden_dims: [64, 64, 64, 64, 64]
   optimizer: rmsprop
   state_only: true    # the original run config: action-input False (the critic sees the state only)
   learning_rate: 5e-07      # eta_phi, constant (the original run config: disc-lr 5e-7)
