@@ -343,6 +343,36 @@ def test_bc_action_std_scaling_regresses_scaled_actions_and_clips_before_rescali
     assert torch.equal(fresh.action_std, std)
 
 
+@pytest.mark.parametrize("policy_type", ["bc", "diffusion_mlp"])
+def test_state_normalisation_can_be_turned_off_and_round_trips(policy_type, tmp_path):
+    # The original's bc-state-norm off: states reach the network as recorded.
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.configs.types import NormalizationMode
+    from lerobot.policies.factory import make_pre_post_processors
+
+    features = {
+        "input_features": {"observation.state": PolicyFeature(FeatureType.STATE, (6,))},
+        "output_features": {"action": PolicyFeature(FeatureType.ACTION, (2,))},
+    }
+    stats = {
+        "observation.state": {"mean": torch.full((6,), 3.0), "std": torch.full((6,), 2.0)},
+        "action": {"mean": torch.zeros(2), "std": torch.ones(2)},
+    }
+    states = torch.randn(4, 6)
+    config_cls = type(PreTrainedConfig.get_choice_class(policy_type)())
+    default = config_cls(**features)
+    mapping = dict(default.normalization_mapping) | {"STATE": NormalizationMode.IDENTITY}
+    raw = config_cls(**features, normalization_mapping=mapping)
+    for cfg, expected in ((default, (states - 3.0) / 2.0), (raw, states)):
+        pre, _ = make_pre_post_processors(cfg, dataset_stats=stats)
+        assert torch.allclose(pre({"observation.state": states})["observation.state"], expected, atol=1e-5)
+    raw._save_pretrained(tmp_path)
+    assert (
+        PreTrainedConfig.from_pretrained(tmp_path).normalization_mapping["STATE"]
+        is NormalizationMode.IDENTITY
+    )
+
+
 def test_bc_learns_and_round_trips(maze_task, maze_dataset, tmp_path):
     torch.manual_seed(0)
     result = train_offline(offline_config(maze_dataset, tmp_path / "bc", "bc", epochs=30))

@@ -102,6 +102,29 @@ def test_config_matches_the_original_run(config, field, value):
     assert got == (pytest.approx(value) if isinstance(value, float) else value)
 
 
+# BC / Diffusion Policy state normalisation: the original's --bc-state-norm (default False), on in
+# Maze BC and in the HandRotate and Walker BC and the FetchPick / HandRotate / Walker DP configs.
+STATE_NORMALISATION = {
+    **{
+        f"{t}/bc": t in ("maze", "hand_rotate", "walker")
+        for t in ("maze", "fetch_push", "fetch_pick", "hand_rotate", "ant_reach", "walker")
+    },
+    **{
+        f"{t}/diffusion_mlp": t in ("fetch_pick", "hand_rotate", "walker")
+        for t in ("maze", "fetch_push", "fetch_pick", "hand_rotate", "ant_reach", "walker")
+    },
+}
+
+
+@pytest.mark.parametrize(("config", "normalised"), STATE_NORMALISATION.items())
+def test_offline_state_normalisation_matches_the_original_run(config, normalised):
+    from lerobot.configs.types import NormalizationMode
+
+    cfg = parse_train_config(f"configs/{config}.yaml", {})
+    expected = NormalizationMode.MEAN_STD if normalised else NormalizationMode.IDENTITY
+    assert cfg.policy.normalization_mapping["STATE"] is expected
+
+
 class _StubRewardModel:
     """Records which expert / agent samples each discriminator step sees."""
 

@@ -13,6 +13,9 @@ policy:
   # The table's "3 layers, hidden 256" counts the Linear layers of the tanh MLP.
   hidden_dims: [256, 256]
   activation: tanh
+  # States as recorded, not normalised: bc-state-norm is off in the original run config
+  # (ant/0.03/bc.yaml; rlf/algos/il/bc.py `_norm_state`).
+  normalization_mapping: {STATE: IDENTITY, ENV: MEAN_STD, VISUAL: IDENTITY, ACTION: IDENTITY}
   optimizer_lr: 0.001      # decayed linearly to 0 over all steps
   grad_clip_norm: 0.5
 epochs: 1000

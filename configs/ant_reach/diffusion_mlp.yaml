@@ -12,6 +12,9 @@ policy:
   type: diffusion_mlp
   # The table's "6 layers, hidden 1200", counted like DRAIL's denoisers (two layers fewer than the table).
   hidden_dims: [1200, 1200, 1200, 1200]
+  # States as recorded, not normalised: bc-state-norm is off in the original run config
+  # (ant/0.03/diffusion-policy.yaml; rlf/algos/il/bc.py `_norm_state`).
+  normalization_mapping: {STATE: IDENTITY, ENV: MEAN_STD, VISUAL: IDENTITY, ACTION: IDENTITY}
   num_diffusion_steps: 1000
   sampling_steps: null      # null: the full 1000-step ancestral DDPM chain (method-facts)
   clip_sample: 1.0          # predicted clean action clamped to the action range [-1, 1]

@@ -11,6 +11,9 @@ policy:
   # of the tanh MLP (see configs/maze/bc.yaml), so 3 hidden layers of 256.
   hidden_dims: [256, 256, 256]
   activation: tanh
+  # States as recorded, not normalised: bc-state-norm is off in the original run config
+  # (pick/1.50/bc.yaml; rlf/algos/il/bc.py `_norm_state`).
+  normalization_mapping: {STATE: IDENTITY, ENV: MEAN_STD, VISUAL: IDENTITY, ACTION: IDENTITY}
   optimizer_lr: 0.0008      # decayed linearly to 0 over all steps
   grad_clip_norm: 0.5
 epochs: 1000                # passes over the dataset (as recorded, not trimmed at success)

@@ -10,6 +10,9 @@ policy:
   # The architecture table lists it on FetchPush as "5 layers, hidden 1200" (input 19 = noisy action 3 + state 16).
   # Counted like DRAIL's denoisers (see configs/maze/diffusion_mlp.yaml): 3 hidden layers of 1200.
   hidden_dims: [1200, 1200, 1200]
+  # States as recorded, not normalised: bc-state-norm is off in the original run config
+  # (push/1.50/20311/diffusion-policy.yaml; rlf/algos/il/bc.py `_norm_state`).
+  normalization_mapping: {STATE: IDENTITY, ENV: MEAN_STD, VISUAL: IDENTITY, ACTION: IDENTITY}
   num_diffusion_steps: 1000
   sampling_steps: null      # null: the full 1000-step ancestral DDPM chain (method-facts)
   clip_sample: 1.0          # predicted clean action clamped to the action range [-1, 1]

@@ -11,6 +11,9 @@ policy:
   # on Maze method-facts gives as 3 effective hidden layers (same TimeEmbeddedMLP, ReLU,
   # learned timestep embeddings), so 5 layers = 3 hidden layers of 256.
   hidden_dims: [256, 256, 256]
+  # States as recorded, not normalised: bc-state-norm is off in the original run config
+  # (maze/50/diffusion-policy.yaml; rlf/algos/il/bc.py `_norm_state`).
+  normalization_mapping: {STATE: IDENTITY, ENV: MEAN_STD, VISUAL: IDENTITY, ACTION: IDENTITY}
   num_diffusion_steps: 1000
   sampling_steps: null      # null: the full 1000-step ancestral DDPM chain (method-facts)
   clip_sample: 1.0          # predicted clean action clamped to the action range [-1, 1]
