@@ -83,6 +83,15 @@ AUDITED = [
     ],
     # Which action PPO and the discriminator see (--clip-actions): clipped on Walker only.
     *[(f"walker/{m}", "ppo.clip_actions", True) for m in ("drail", "diffail", "gail", "gail_gp", "wail")],
+    # Time-limit truncations: bootstrapped (--use-proper-time-limits) everywhere but Walker.
+    *[
+        (f"walker/{m}", "ppo.bootstrap_truncations", False)
+        for m in ("drail", "diffail", "gail", "gail_gp", "wail")
+    ],
+    *[
+        (f"{t}/drail", "ppo.bootstrap_truncations", True)
+        for t in ("maze", "fetch_push", "fetch_pick", "hand_rotate", "ant_reach")
+    ],
     *[
         (f"{t}/drail", "ppo.clip_actions", False)
         for t in ("maze", "fetch_push", "fetch_pick", "hand_rotate", "ant_reach", "car_racing", "sine")

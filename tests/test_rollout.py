@@ -332,3 +332,26 @@ def test_the_stored_action_is_the_sample_or_its_clip(clip_actions):
     assert torch.equal(ro.log_probs, raw.log_probs)
     assert torch.equal(ro.obs, raw.obs)
     assert torch.equal(ro.actions, raw.env_actions if clip_actions else raw.actions)
+
+
+@pytest.mark.parametrize("bootstrap", [True, False])
+def test_truncated_steps_bootstrap_only_when_asked(bootstrap):
+    """A step cut by the time limit gets V(final observation) as its bootstrap, or 0 (an episode
+    end, the original without --use-proper-time-limits); the rest of the rollout is the same."""
+
+    def collect(flag: bool) -> Rollout:
+        collector = RolloutCollector(
+            MAZE.make_batched_env(3, horizon=7),
+            make_policy((6,), 2, seed=3),
+            20,
+            seed=0,
+            bootstrap_truncations=flag,
+        )
+        torch.manual_seed(7)
+        return collector.collect()
+
+    with_values, ro = collect(True), collect(bootstrap)
+    truncated = with_values.bootstrap != 0
+    assert truncated.sum() >= 3 * 2, "every env hits its 7-step horizon twice in 20 steps"
+    assert torch.equal(ro.done, with_values.done) and torch.equal(ro.actions, with_values.actions)
+    assert torch.equal(ro.bootstrap, with_values.bootstrap if bootstrap else torch.zeros_like(ro.bootstrap))

@@ -30,6 +30,7 @@ ppo:
   gae_lambda: 0.95
   clip_range: 0.2
   clip_actions: true        # PPO and the discriminator see the clipped action (the original run config's clip-actions true)
+  bootstrap_truncations: false  # the 1000-step time limit ends an episode with no bootstrap (no --use-proper-time-limits in the original run config)
   value_coef: 0.5
   entropy_coef: 0.001
 eval:

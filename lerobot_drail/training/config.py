@@ -41,6 +41,10 @@ class PPOHyperparameters:
     # stored and executed; its old log-probability stays that of the unclipped sample, as in
     # the original (clipping happens after the log-probability is taken).
     clip_actions: bool = False
+    # A step cut by the time limit: True bootstraps its return from V(final observation) (the
+    # original's --use-proper-time-limits, in every run config but Walker's); False treats it as
+    # the episode's end, with no bootstrap (the original without that flag: its Walker configs).
+    bootstrap_truncations: bool = True
     # RL on the environment's reward (no reward model): divide each reward by the running std
     # of the discounted return, then clip to +-env_reward_clip (CleanRL's NormalizeReward).
     normalize_env_reward: bool = True

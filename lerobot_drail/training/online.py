@@ -235,7 +235,12 @@ class OnlineLoop(TrainingLoop):
         self.policy, self.reward_model = configure_models(cfg, task)
         self.envs = task.make_batched_env(hp.n_envs, threads=cfg.env_threads, **cfg.env_options)
         self.collector = RolloutCollector(
-            self.envs, self.policy, hp.n_steps, seed=cfg.seed, clip_actions=hp.clip_actions
+            self.envs,
+            self.policy,
+            hp.n_steps,
+            seed=cfg.seed,
+            clip_actions=hp.clip_actions,
+            bootstrap_truncations=hp.bootstrap_truncations,
         )
         self.policy_optimizer = build_optimizer(
             self.policy.get_optim_params(), cfg.policy.get_optimizer_preset()

@@ -150,10 +150,17 @@ class RolloutCollector:
     """
 
     def __init__(
-        self, envs: BatchedEnv, policy: PPOPolicy, n_steps: int, seed: int, clip_actions: bool = False
+        self,
+        envs: BatchedEnv,
+        policy: PPOPolicy,
+        n_steps: int,
+        seed: int,
+        clip_actions: bool = False,
+        bootstrap_truncations: bool = True,
     ):
         self.envs = envs
         self.clip_actions = clip_actions
+        self.bootstrap_truncations = bootstrap_truncations
         self.policy = policy
         self.device = device = policy.log_std.device
         obs_space = envs.single_observation_space
@@ -223,7 +230,7 @@ class RolloutCollector:
             finished = result.terminated | result.truncated
             host["env_rewards"][step] = result.reward
             host["done"][step] = finished
-            if result.truncated.any():
+            if self.bootstrap_truncations and result.truncated.any():
                 idx = np.flatnonzero(result.truncated)
                 final_obs = torch.from_numpy(normalizer.normalize(result.final_obs[idx])).to(device)
                 host["bootstrap"][step, idx] = sampler.value(final_obs).cpu().numpy()
