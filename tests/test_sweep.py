@@ -135,12 +135,14 @@ def test_killed_sweep_resumes_and_reports(maze_dataset, tmp_path, capsys):
     assert run_state(drail) is RunState.FINISHED
 
     report_main([str(out)])
-    for name in ("report.md", "report.json", "report_curves_maze.png"):
+    for name in ("report.md", "report.json", "report_curves_maze.png", "report_training_maze.png"):
         assert (out / name).is_file(), name
     text = (out / "report.md").read_text()
     assert "| maze | - | mean ± std |" in text and "DRAIL" in text and "61.6 ± 4.0" in text  # paper's BC
     assert "(n=1)" in text and "(no std)" in text  # one seed per cell
     assert "| maze | - | DRAIL | " in text.split("Provenance:")[1]  # the runs' commits, machines, datasets
+    assert "| maze | - | DRAIL | 1 | " in text.split("Training signals at")[1]  # DRAIL's, not BC's
+    assert "| maze | - | BC |" not in text.split("Training signals at")[1]
     assert "untrained" not in text  # evaluated only when asked
 
     report_main([str(out), f"--out={tmp_path / 'with_untrained'}", "--untrained=true"])
@@ -449,3 +451,36 @@ def test_report_marks_cells_that_mix_commits(tmp_path):
     summary = summarise(collect_sweep(same), reps=100)
     assert summary["cells"][0]["mixed"] == []
     assert "†" not in markdown(summary, "same", [])
+
+
+def test_report_shows_the_training_signals_of_online_runs(tmp_path):
+    from lerobot_drail.sweep.report import write_report
+
+    sweep = tmp_path / "sweep"
+    for seed, d_agent in ((1, 0.2), (2, 0.4)):
+        run = sweep_run(sweep, seed, 80.0, None)
+        records = [
+            {"env_steps": 500, "iteration": 1, "lr": 1e-4, "d_expert": 0.6, "d_agent": 0.5,
+             "reward_mean": -0.5, "train_success_rate": 0.1, "action_std": 1.0},
+            {"env_steps": 500, "iteration": 1, "eval_pc_success": 10.0},  # an evaluation: not a signal
+            {"env_steps": 1000, "iteration": 2, "lr": 1e-4, "d_expert": 0.8, "d_agent": d_agent,
+             "reward_mean": -0.25, "train_success_rate": 0.5, "action_std": 0.5},
+        ]  # fmt: skip
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    written = write_report(sweep, tmp_path / "out" / "report", reps=100)
+    assert (tmp_path / "out" / "report_training_maze.png") in written
+    text = (tmp_path / "out" / "report.md").read_text()
+    table = text.split("Training signals at each online run's last iteration")[1]
+    assert "| maze | - | DRAIL | 1 | 1000 | 0.80 | 0.20 | -0.250 | 50 % | 0.50 | 9000 (100) |" in table
+    assert "| maze | - | DRAIL | 2 | 1000 | 0.80 | 0.40 | -0.250 | 50 % | 0.50 | 9000 (100) |" in table
+    data = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert data["runs"][0]["training"]["d_agent"] == 0.2 and data["runs"][0]["expert"]["n_episodes"] == 100
+
+    # A run without iteration records (an offline run's metrics) has no signals, and no plot.
+    quiet = tmp_path / "quiet"
+    (sweep_run(quiet, 1, 80.0, None) / "metrics.jsonl").write_text(
+        json.dumps({"epoch": 1, "loss": 0.5}) + "\n"
+    )
+    written = write_report(quiet, tmp_path / "quiet_out" / "report", reps=100)
+    assert not any("_training_" in p.name for p in written)
+    assert "Training signals" not in (tmp_path / "quiet_out" / "report.md").read_text()

@@ -1,8 +1,11 @@
 """The report of a sweep: per task, setting and method the final evaluations over seeds (mean and
 sample std, IQM with a 95 % bootstrap CI, or the range below 5 seeds; see `lerobot_drail.sweep.stats`),
 aggregates across tasks (stratified bootstrap), learning curves, one plot per study axis, the
-paper's numbers beside ours, and the provenance of each cell's runs (commits, machines, datasets:
-`lerobot_drail.runs.provenance`), marking cells whose runs mix commits or datasets; md + png + json.
+paper's numbers beside ours, the provenance of each cell's runs (commits, machines, datasets:
+`lerobot_drail.runs.provenance`), marking cells whose runs mix commits or datasets, and the
+training signals of each online run (the discriminator on expert against agent samples, the
+reward scale, the training episodes' success, the expert data as the run loaded it) over
+training and at its last iteration; md + png + json.
 
 With `untrained=True`, an `untrained` column: each seed's randomly initialised PPO policy,
 evaluated with the protocol of that seed's online runs. Also reads the JSON that the former
@@ -42,6 +45,17 @@ _AXIS_PART = re.compile(r"^(?P<axis>[^=]+)=(?P<value>.+)$")
 _SEED_PART = re.compile(r"^seed(?P<seed>-?\d+)$")
 MIXED = "†"  # marks a table cell whose runs mix commits or datasets
 MIXING = ("commits", "datasets")  # the provenance labels whose mixing a cell's mark shows
+# The per-iteration fields of an online run's metrics.jsonl that the training signals show:
+# d_expert / d_agent are the discriminator's mean output (probability; WAIL: the critic's value)
+# on the update's expert and agent samples, reward_mean the relabelled rollout reward PPO saw.
+TRAINING_SIGNALS = (
+    "d_expert",
+    "d_agent",
+    "reward_mean",
+    "train_success_rate",
+    "train_env_return",
+    "action_std",
+)
 
 
 @dataclass
@@ -60,6 +74,10 @@ class RunResult:
     # `provenance.labels` of the run's last checkpoint (None: not a run folder, e.g. untrained)
     provenance: dict[str, list[str]] | None = None
     progress: str | None = None  # an unfinished run's `grid.run_progress`
+    # an online run's `TRAINING_SIGNALS` at its last iteration, with that iteration's env_steps
+    training: dict[str, float] | None = None
+    # the expert data as the run loaded it (after trimming and the fraction): n_episodes, n_transitions
+    expert: dict[str, int] | None = None
 
 
 def _curve(metrics_path: Path, metric: str) -> list[tuple[int, float]]:
@@ -71,6 +89,40 @@ def _curve(metrics_path: Path, metric: str) -> list[tuple[int, float]]:
             if key in record and "env_steps" in record:
                 points.append((int(record["env_steps"]), float(record[key])))
     return points
+
+
+def training_series(metrics_path: Path) -> dict[str, list[tuple[int, float]]]:
+    """Each of `TRAINING_SIGNALS` over a run's iterations (env_steps, value); {} without any."""
+    series: dict[str, list[tuple[int, float]]] = defaultdict(list)
+    if metrics_path.is_file():
+        for line in metrics_path.read_text().splitlines():
+            record = json.loads(line) if line.strip() else {}
+            if "env_steps" not in record:
+                continue
+            for key in TRAINING_SIGNALS:
+                if isinstance(record.get(key), int | float):
+                    series[key].append((int(record["env_steps"]), float(record[key])))
+    return dict(series)
+
+
+def _last_training(series: dict[str, list[tuple[int, float]]]) -> dict[str, float] | None:
+    if not series:
+        return None
+    last = max(s for points in series.values() for s, _ in points)
+    return {"env_steps": last} | {k: v for k, points in series.items() for s, v in points if s == last}
+
+
+def _loaded_expert(run_dir: Path) -> dict[str, int] | None:
+    """The dataset size the run's last checkpoint records (None without demonstrations)."""
+    from lerobot_drail.runs import checkpoint as ckpt
+
+    last = ckpt.last_checkpoint(run_dir)
+    dataset = (
+        None if last is None else ckpt.read_training_summary(last / ckpt.PRETRAINED_MODEL_DIR).get("dataset")
+    )
+    if not isinstance(dataset, dict) or "n_transitions" not in dataset:
+        return None
+    return {"n_episodes": int(dataset["n_episodes"]), "n_transitions": int(dataset["n_transitions"])}
 
 
 def collect_sweep(sweep_dir: Path) -> list[RunResult]:
@@ -100,6 +152,7 @@ def collect_sweep(sweep_dir: Path) -> list[RunResult]:
         curve = _curve(seed_dir / "metrics.jsonl", metric)
         origin = provenance.labels(_run_provenance(seed_dir))
         progress = run_progress(seed_dir) if final is None else None
+        training = _last_training(training_series(seed_dir / "metrics.jsonl"))
         results.append(
             RunResult(
                 task,
@@ -113,6 +166,8 @@ def collect_sweep(sweep_dir: Path) -> list[RunResult]:
                 str(seed_dir),
                 origin,
                 progress,
+                training,
+                _loaded_expert(seed_dir),
             )
         )
     return results
@@ -339,7 +394,9 @@ def _judged_by(cells: list[dict[str, Any]]) -> str:
     return f"success rate in %, the return for {', '.join(by_return)}"
 
 
-def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
+def markdown(
+    summary: dict[str, Any], source: str, plots: list[str], training: list[str] | None = None
+) -> str:
     cells = summary["cells"]
     methods = sorted({c["method"] for c in cells}, key=_method_key)
     min_runs = summary["bootstrap"].get("min_runs", MIN_BOOTSTRAP_RUNS)
@@ -426,9 +483,51 @@ def markdown(summary: dict[str, Any], source: str, plots: list[str]) -> str:
         lines.append(
             f"- {c['task']} {_setting(c['axis'], c['value'])} {LABELS.get(c['method'], c['method'])}: {per_seed}"
         )
+    lines += training or []
     if plots:
         lines += ["", "Plots:", ""] + [f"- `{p}`" for p in plots]
     return "\n".join(lines) + "\n"
+
+
+def _signal(record: dict[str, float], key: str, scale: float = 1.0, digits: int = 2) -> str:
+    value = record.get(key)
+    return "-" if value is None else f"{scale * value:.{digits}f}"
+
+
+def training_lines(results: list[RunResult]) -> list[str]:
+    """The table of every online run's training signals at its last iteration."""
+    runs = sorted(
+        (r for r in results if r.training is not None),
+        key=lambda r: (r.task, r.axis or "", r.value or 0.0, _method_key(r.method), r.seed),
+    )
+    if not runs:
+        return []
+    lines = [
+        "",
+        "Training signals at each online run's last iteration: the discriminator's mean output on "
+        "the update's expert and agent samples (a probability; WAIL: the critic's value), the mean "
+        "relabelled reward of the rollout PPO trained on, the last 100 training episodes' success "
+        "(or return), the policy's action std, and the expert data as the run loaded it (after "
+        "trimming and the trajectory fraction). The plots `*_training_*.png` show them over training.",
+        "",
+        "| task | setting | method | seed | env steps | D(expert) | D(agent) | reward mean | "
+        "training episodes | action std | expert transitions (episodes) |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in runs:
+        t = r.training or {}
+        progress = (
+            _signal(t, "train_success_rate", 100, 0) + " %"
+            if r.metric == "success" and t.get("train_success_rate") is not None
+            else _signal(t, "train_env_return", digits=0)
+        )
+        expert = "-" if r.expert is None else f"{r.expert['n_transitions']} ({r.expert['n_episodes']})"
+        lines.append(
+            f"| {r.task} | {_setting(r.axis, r.value)} | {LABELS.get(r.method, r.method)} | {r.seed} | "
+            f"{int(t['env_steps'])} | {_signal(t, 'd_expert')} | {_signal(t, 'd_agent')} | "
+            f"{_signal(t, 'reward_mean', digits=3)} | {progress} | {_signal(t, 'action_std')} | {expert} |"
+        )
+    return lines
 
 
 def _unfinished(progress: str | None) -> str:
@@ -522,6 +621,77 @@ def plot_curves(results: list[RunResult], path: Path, task: str) -> None:
     plt.close(fig)
 
 
+def _mean_over_seeds(series: list[list[tuple[int, float]]]) -> tuple[list[int], list[float]]:
+    steps = sorted({s for points in series for s, _ in points})
+    by_step: dict[int, list[float]] = defaultdict(list)
+    for points in series:
+        for s, v in points:
+            by_step[s].append(v)
+    return steps, [mean_std(by_step[s])[0] for s in steps]
+
+
+def plot_training(
+    results: list[RunResult], path: Path, task: str, axis: str | None, value: float | None
+) -> bool:
+    """The training signals of one task and setting, mean over seeds at each iteration: per
+    online method the discriminator's mean output on expert (solid) and agent (dashed) samples,
+    then every method's rollout reward and training-episode success (or return). False (nothing
+    written) when no run of that setting recorded them."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [r for r in results if (r.task, r.axis, r.value) == (task, axis, value) and r.run_dir]
+    series = {id(r): training_series(Path(r.run_dir) / "metrics.jsonl") for r in runs}
+    methods = sorted({r.method for r in runs if series[id(r)]}, key=_method_key)
+    if not methods:
+        return False
+    metric = runs[0].metric
+    progress_key = "train_success_rate" if metric == "success" else "train_env_return"
+    scorers = [m for m in methods if any("d_expert" in series[id(r)] for r in runs if r.method == m)]
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    color = {m: colors[i % len(colors)] for i, m in enumerate(methods)}
+    n_panels = len(scorers) + 2
+    fig, axes = plt.subplots(1, n_panels, figsize=(4.2 * n_panels, 3.6), squeeze=False)
+    panels = list(axes[0])
+    for ax, method in zip(panels, scorers, strict=False):
+        these = [series[id(r)] for r in runs if r.method == method]
+        for key, style, label in (("d_expert", "-", "expert"), ("d_agent", "--", "agent")):
+            steps, means = _mean_over_seeds([s.get(key, []) for s in these])
+            ax.plot(steps, means, color=color[method], ls=style, label=f"on {label} samples")
+        name = LABELS.get(method, method)
+        ax.set_title(f"{name}: {'critic value' if method == 'wail' else 'D (probability)'}")
+    for ax, key, title in (
+        (panels[-2], "reward_mean", "rollout reward PPO sees (mean)"),
+        (panels[-1], progress_key, "training episodes: " + ("success" if metric == "success" else "return")),
+    ):
+        for method in methods:
+            these = [series[id(r)].get(key, []) for r in runs if r.method == method]
+            steps, means = _mean_over_seeds(these)
+            if key == "train_success_rate":
+                means = [100 * m for m in means]
+            n = len(these)
+            ax.plot(
+                steps,
+                means,
+                color=color[method],
+                label=f"{LABELS.get(method, method)} ({n} seed{'s' if n != 1 else ''})",
+            )
+        ax.set_title(title)
+    for ax in panels:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(
+        f"{task}{'' if axis is None else ' ' + _setting(axis, value)}: training signals (mean over seeds)"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
 def plot_axis(summary: dict[str, Any], path: Path, task: str, axis: str) -> None:
     """The final score against the axis value, one line per method (error bars: sample std over
     seeds, none for one seed); the paper's values dashed in the same colour."""
@@ -570,7 +740,8 @@ def write_report(
     source: Path, out: Path, reps: int = 2000, seed: int = 0, untrained: bool = False
 ) -> list[Path]:
     """Write `<out>.md`, `<out>.json` and the plots `<out>_curves_<task>.png`,
-    `<out>_<axis>_<task>.png`; returns the files written. `untrained`: add the untrained
+    `<out>_<axis>_<task>.png`, `<out>_training_<task>[_<axis>=<value>].png`; returns the files
+    written. `untrained`: add the untrained
     column (evaluates policies: minutes)."""
     results = collect(source)
     if untrained and source.is_dir():
@@ -588,8 +759,16 @@ def write_report(
                 path = out.with_name(f"{out.name}_{axis}_{task_slug(task)}.png")
                 plot_axis(summary, path, task, axis)
                 written.append(path)
+        for axis, value in sorted(
+            {(r.axis, r.value) for r in results if r.task == task and r.training is not None},
+            key=lambda s: (s[0] or "", s[1] or 0.0),
+        ):
+            setting = "" if axis is None else f"_{_setting(axis, value)}"
+            path = out.with_name(f"{out.name}_training_{task_slug(task)}{setting}.png")
+            if plot_training(results, path, task, axis, value):
+                written.append(path)
     data = {"source": str(source), **summary, "runs": [asdict(r) for r in results]}
     json_path, md_path = out.with_name(out.name + ".json"), out.with_name(out.name + ".md")
     json_path.write_text(json.dumps(data, indent=2))
-    md_path.write_text(markdown(summary, str(source), [p.name for p in written]))
+    md_path.write_text(markdown(summary, str(source), [p.name for p in written], training_lines(results)))
     return [md_path, json_path, *written]
