@@ -66,7 +66,9 @@ def rollouts(ref: str) -> list[dict[str, np.ndarray]]:
                 with torch.inference_mode():
                     obs_n = policy.obs_normalizer.normalize(torch.from_numpy(obs[None].astype(np.float32)))
                     mean = policy.forward_normalized(obs_n)[0][0].numpy()
-                    action = mean + np.exp(policy.log_std.detach().numpy()) * torch.randn(task.action_dim).numpy()
+                    action = (
+                        mean + np.exp(policy.log_std.detach().numpy()) * torch.randn(task.action_dim).numpy()
+                    )
             observations.append(obs.astype(np.float32))
             actions.append(action)
             means.append(mean)

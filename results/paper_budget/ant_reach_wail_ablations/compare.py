@@ -14,6 +14,7 @@ HERE = Path(__file__).parent
 RUNS = {
     "WAIL (disc lr 1e-5, the original's)": HERE.parent / "runs/ant_reach/wail/seed1/metrics.jsonl",
     "WAIL, disc lr 1e-4": HERE / "disc_lr_1e-4/seed1/metrics.jsonl",
+    "WAIL, no transport regulariser (epsilon 0)": HERE / "epsilon_0/seed1/metrics.jsonl",
     "DRAIL": HERE.parent / "runs/ant_reach/drail/seed1/metrics.jsonl",
 }
 BIN = 500_000
@@ -41,15 +42,18 @@ def main() -> None:
                 f"success {np.mean([r['train_success_rate'] for r in rows]):.1%}"
             )
             if "wasserstein" in rows[0]:
-                cell += (
-                    f", W {np.mean([r['wasserstein'] for r in rows]):.2f}, "
-                    f"transport {np.mean([r['transport_reg'] for r in rows]):.0f}"
-                )
+                cell += f", W {np.mean([r['wasserstein'] for r in rows]):.2f}"
+            if "transport_reg" in rows[0]:
+                cell += f", transport {np.mean([r['transport_reg'] for r in rows]):.0f}"
             cells.append(cell)
         print(f"| {lo / 1e6:.1f}-{(lo + BIN) / 1e6:.1f}M | " + " | ".join(cells) + " |")
     print()
     for name, (_, evals) in loaded.items():
-        shown = ", ".join(f"{e['eval_pc_success']:.0f} ({e['env_steps'] / 1e6:.2f}M)" for e in evals if e["env_steps"] <= top)
+        shown = ", ".join(
+            f"{e['eval_pc_success']:.0f} ({e['env_steps'] / 1e6:.2f}M)"
+            for e in evals
+            if e["env_steps"] <= top
+        )
         print(f"- {name}: evaluations (success %, 100 episodes) {shown}")
 
 
