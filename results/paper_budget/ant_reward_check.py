@@ -19,13 +19,12 @@ failed episodes.
 from __future__ import annotations
 
 import argparse
-import glob
-import os
 
 import numpy as np
-import pandas as pd
 import torch
 
+from lerobot_drail.data.load import load_expert_transitions
+from lerobot_drail.io.repos import default_dataset_root
 from lerobot_drail.rewards.scoring import AdversarialFrameScorer
 from lerobot_drail.runs.checkpoint import find_checkpoint, load_policy
 from lerobot_drail.scripts.score import load_reward_model, resolve_reward_dir
@@ -35,14 +34,14 @@ EPISODE_SEEDS = range(1000, 1050)
 
 
 def expert_episodes() -> list[dict[str, np.ndarray]]:
-    root = os.path.expanduser("~/.cache/huggingface/lerobot/lerobot_drail/ant_reach_expert")
-    frames = pd.concat(pd.read_parquet(f) for f in sorted(glob.glob(f"{root}/data/*/*.parquet")))
+    """The AntReach demonstrations as recorded, one dict per episode."""
+    data = load_expert_transitions(
+        default_dataset_root("lerobot_drail/ant_reach_expert"), trim_at_success=False
+    )
+    episode = data.episode_index.numpy()
     return [
-        {
-            "obs": np.stack(group["observation.state"].to_numpy()).astype(np.float32),
-            "actions": np.stack(group["action"].to_numpy()).astype(np.float32),
-        }
-        for _, group in frames.groupby("episode_index")
+        {"obs": data.obs[episode == e].numpy(), "actions": data.actions[episode == e].numpy()}
+        for e in np.unique(episode)
     ]
 
 
@@ -87,10 +86,6 @@ def rollouts(ref: str) -> list[dict[str, np.ndarray]]:
     return episodes
 
 
-def ref_is_policy(name: str) -> bool:
-    return name != "random"
-
-
 def spearman(x: np.ndarray, y: np.ndarray) -> float:
     rank = lambda v: np.argsort(np.argsort(v))  # noqa: E731
     return float(np.corrcoef(rank(x), rank(y))[0, 1])
@@ -124,7 +119,7 @@ def main() -> None:
                     f", success {success.mean():.0%}, median closest {np.median(closest):.2f} m"
                     f", spearman(episode reward, closest distance) {spearman(means, closest):+.2f}"
                 )
-                if ref_is_policy(name):
+                if name != "random":  # its "mean" action is the action itself
                     mean_actions = np.mean(
                         [
                             scorer.score(
