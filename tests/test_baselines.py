@@ -19,6 +19,7 @@ from lerobot_drail.blocks.diffusion import DiffusionSchedule, ddpm_sample, denoi
 from lerobot_drail.data.load import load_expert_transitions
 from lerobot_drail.policies.bc.configuration_bc import BCConfig
 from lerobot_drail.policies.bc.modeling_bc import BCPolicy
+from lerobot_drail.policies.diffusion_mlp.configuration_diffusion_mlp import DiffusionMLPConfig
 from lerobot_drail.policies.diffusion_mlp.modeling_diffusion_mlp import DiffusionMLPPolicy
 from lerobot_drail.policies.ppo.configuration_ppo import PPOConfig
 from lerobot_drail.rewards.diffail.configuration_diffail import DiffAILConfig
@@ -272,6 +273,14 @@ def test_ddpm_sampler_recovers_a_gaussian():
     )
     assert strided.mean().item() == pytest.approx(0.5, abs=0.01)
     assert 0.16 < strided.std().item() < 0.2
+    # The "fixed large" variance (beta_k at every step, the last included) of the paper's
+    # Diffusion Policy recovers it over the full chain too.
+    large = ddpm_sample(oracle, schedule, cond, variance="beta", generator=torch.Generator().manual_seed(0))
+    assert large.mean().item() == pytest.approx(0.5, abs=0.01)
+    assert large.std().item() == pytest.approx(0.2, rel=0.03)
+    assert not torch.equal(large, full)
+    with pytest.raises(ValueError, match="variance"):
+        ddpm_sample(oracle, schedule, cond, variance="large")
 
 
 def test_respaced_timesteps():
@@ -339,6 +348,40 @@ def test_bc_action_std_scaling_regresses_scaled_actions_and_clips_before_rescali
     assert torch.isclose(loss, expected, rtol=1e-5)
     # Without dataset statistics (as when loading a checkpoint) the buffer waits for the state dict.
     fresh = BCPolicy(cfg)
+    fresh.load_state_dict(policy.state_dict())
+    assert torch.equal(fresh.action_std, std)
+
+
+def test_diffusion_policy_action_std_scaling_denoises_scaled_actions_and_rescales_without_a_clip():
+    cfg = DiffusionMLPConfig(
+        hidden_dims=[8],
+        num_diffusion_steps=20,
+        action_std_scaling=True,
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (6,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))},
+    )
+    std = torch.tensor([0.5, 2.0])
+    policy = DiffusionMLPPolicy(cfg, dataset_stats={"action": {"mean": torch.zeros(2), "std": std}})
+    states = torch.randn(4, 6)
+    actions = torch.tensor([[0.3, -1.0]]).expand(4, 2)
+    # The loss is the epsilon loss on action / std (same timesteps and noise).
+    torch.manual_seed(0)
+    loss, _ = policy.forward({"observation.state": states, "action": actions})
+    torch.manual_seed(0)
+    t = policy.schedule.antithetic_timesteps(4)
+    expected = denoising_loss(policy.denoiser, policy.schedule, actions / std, states, t=t).mean()
+    assert torch.isclose(loss, expected, rtol=1e-5)
+    # Acting multiplies the sample by std, with no clip in std units (unlike BC's).
+    with torch.no_grad():
+        policy.denoiser.out.weight.zero_()
+        policy.denoiser.out.bias.copy_(torch.tensor([-3.0, 3.0]))
+    torch.manual_seed(1)
+    sample = ddpm_sample(policy.denoiser, policy.schedule, states, variance="beta")
+    torch.manual_seed(1)
+    acted = policy.select_action({"observation.state": states})
+    assert sample.abs().max() > 1.0 and torch.allclose(acted, sample * std)
+    # Without dataset statistics (as when loading a checkpoint) the buffer waits for the state dict.
+    fresh = DiffusionMLPPolicy(cfg)
     fresh.load_state_dict(policy.state_dict())
     assert torch.equal(fresh.action_std, std)
 
@@ -428,7 +471,8 @@ def test_diffusion_policy_learns_and_round_trips(maze_task, maze_dataset, tmp_pa
     a1 = policy.select_action(batch)
     torch.manual_seed(3)
     assert a1.shape == (5, 2) and torch.equal(a1, again.select_action(batch))
-    assert a1.abs().max() <= 1.0 + 1e-6  # clip_sample = 1 keeps the posterior mean in range
+    # Maze's sampler as the original's: no clamp in the chain, beta_k noise at every step.
+    assert again.config.clip_sample is None and again.config.sampling_variance == "beta"
 
 
 def test_offline_resume_continues_exactly(maze_dataset, tmp_path):

@@ -96,6 +96,18 @@ AUDITED = [
         (f"{t}/drail", "ppo.clip_actions", False)
         for t in ("maze", "fetch_push", "fetch_pick", "hand_rotate", "ant_reach", "car_racing", "sine")
     ],
+    # Diffusion Policy (rlf/algos/il/dp.py, drail/ddpm/policy_model.py): no clamp in the chain,
+    # beta_k noise at every step; actions in std units on FetchPick and HandRotate only
+    # (--il-in-action-norm --il-out-action-norm in configs/pick/*/ and configs/hand/*/).
+    *[
+        row
+        for t in ("maze", "fetch_push", "fetch_pick", "hand_rotate", "ant_reach", "walker")
+        for row in (
+            (f"{t}/diffusion_mlp", "policy.clip_sample", None),
+            (f"{t}/diffusion_mlp", "policy.sampling_variance", "beta"),
+            (f"{t}/diffusion_mlp", "policy.action_std_scaling", t in ("fetch_pick", "hand_rotate")),
+        )
+    ],
     # CarRacing: GAIL's reward log D (--reward-type gail) for DRAIL, DiffAIL and GAIL.
     *[
         (f"car_racing/{m}", "reward_model.reward_type", "gail")

@@ -17,7 +17,8 @@ policy:
   normalization_mapping: {STATE: IDENTITY, ENV: MEAN_STD, VISUAL: IDENTITY, ACTION: IDENTITY}
   num_diffusion_steps: 1000
   sampling_steps: null      # null: the full 1000-step ancestral DDPM chain (method-facts)
-  clip_sample: 1.0          # predicted clean action clamped to the action range [-1, 1]
+  sampling_variance: beta   # the original sampler: beta_k noise at every step, the last included
+  clip_sample: null         # no clamp in the chain (as the original); the env clips what it executes
   optimizer_lr: 1e-05      # decayed linearly to 0 over all steps
   grad_clip_norm: 0.5
 epochs: 10000

@@ -13,7 +13,8 @@ policy:
   hidden_dims: [256, 256, 256]
   num_diffusion_steps: 1000
   sampling_steps: null      # the full 1000-step ancestral DDPM chain
-  clip_sample: 1.0          # steer in [-1, 1], gas and brake in [0, 1]: clamp to +-1
+  sampling_variance: beta   # the sampler of the vector tasks' Diffusion Policy (the original code's)
+  clip_sample: 1.0          # steer in [-1, 1], gas and brake in [0, 1]: clamp to +-1 (not in the original code)
   optimizer_lr: 0.0001      # decayed linearly to 0 over all steps
   grad_clip_norm: 0.5
 epochs: 100000

@@ -12,7 +12,11 @@ policy:
   hidden_dims: [1200, 1200, 1200]
   num_diffusion_steps: 1000
   sampling_steps: null      # null: the full 1000-step ancestral DDPM chain (method-facts)
-  clip_sample: 1.0          # predicted clean action clamped to the action range [-1, 1]
+  sampling_variance: beta   # the original sampler: beta_k noise at every step, the last included
+  clip_sample: null         # no clamp in the chain (as the original); the env clips what it executes
+  # --il-in-action-norm --il-out-action-norm: the chain runs over action / std, the sample is
+  # multiplied by std (no clip before it: the original evaluates DP without --clip-actions).
+  action_std_scaling: true
   optimizer_lr: 0.00001      # decayed linearly to 0 over all steps
   grad_clip_norm: 0.5
 epochs: 20000

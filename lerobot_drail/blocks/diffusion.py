@@ -179,6 +179,7 @@ def ddpm_sample(
     sampling_steps: int | None = None,
     clip_denoised: float | None = None,
     generator: torch.Generator | None = None,
+    variance: str = "beta_tilde",
 ) -> torch.Tensor:
     """Ancestral DDPM sampling of x_0 given `cond` (B, cond_dim), shape (B, denoiser.data_dim).
 
@@ -186,11 +187,15 @@ def ddpm_sample(
     DDPM "respacing" (Nichol & Dhariwal 2021) over `respaced_timesteps(T, sampling_steps)`, i.e.
     the same ancestral sampler on the sub-chain whose betas are 1 - abar_k / abar_{k-1}; with
     sampling_steps = T it is exactly the full chain. Each step predicts x_0 from the noise
-    estimate (clamped to +-`clip_denoised` when set) and samples the posterior q(x_{k-1} | x_k, x_0)
-    with its own variance (beta-tilde, "fixed small"); the last step returns the posterior mean.
-    With few steps that variance under-disperses slightly: for Gaussian data with the exact
-    noise predictor, std 0.2 comes out as 0.199 (full chain), 0.175 (50 steps), 0.12 (10 steps).
+    estimate (clamped to +-`clip_denoised` when set) and steps to the posterior mean of
+    q(x_{k-1} | x_k, x_0). `variance="beta_tilde"` adds the posterior's own variance ("fixed
+    small") and returns the last step's mean; with few steps it under-disperses slightly: for
+    Gaussian data with the exact noise predictor, std 0.2 comes out as 0.199 (full chain), 0.175
+    (50 steps), 0.12 (10 steps). `variance="beta"` adds beta_k ("fixed large", DDPM's other
+    choice) at every step, the last included: the sampler of the paper's Diffusion Policy.
     """
+    if variance not in ("beta_tilde", "beta"):
+        raise ValueError(f"ddpm_sample: variance must be 'beta_tilde' or 'beta', got {variance!r}")
     T = schedule.num_steps
     steps = list(range(T)) if sampling_steps is None else respaced_timesteps(T, sampling_steps)
     abar_all = schedule.alphas_cumprod.double().tolist()
@@ -209,7 +214,11 @@ def ddpm_sample(
             math.sqrt(1.0 - beta) * (1.0 - abar_prev) / (1.0 - abar)
         ) * x
         x = mean
-        if k > 0:
+        if variance == "beta":
+            std = math.sqrt(beta)
+        elif k > 0:
             std = math.sqrt(beta * (1.0 - abar_prev) / (1.0 - abar))
-            x = x + std * torch.randn(x.shape, device=x.device, dtype=x.dtype, generator=generator)
+        else:
+            continue
+        x = x + std * torch.randn(x.shape, device=x.device, dtype=x.dtype, generator=generator)
     return x

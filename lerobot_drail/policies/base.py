@@ -1,14 +1,17 @@
-"""The config base of the package's policies (ppo, bc, diffusion_mlp), on states or pixels."""
+"""The config base of the package's policies (ppo, bc, diffusion_mlp), on states or pixels, and
+the action std scaling that the offline policies (bc, diffusion_mlp) share."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.optim.optimizers import AdamConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 from lerobot.utils.device_utils import is_torch_device_available
+from torch import Tensor, nn
 
 from lerobot_drail.blocks.features import ReadsObservation
 
@@ -84,3 +87,25 @@ class StatePolicyConfig(ReadsObservation, PreTrainedConfig):
             raise ValueError(f"{self.type}: '{key}' must be a {expected.name} feature")
         if ACTION not in self.output_features:
             raise ValueError(f"{self.type} needs an '{ACTION}' output feature")
+
+
+def register_action_std(policy: nn.Module, action_dim: int, dataset_stats: dict | None) -> None:
+    """Give `policy` the `action_std` buffer of `action_std_scaling`: the dataset's per-dimension
+    action std when `dataset_stats` has it, else ones (a loaded checkpoint restores its own)."""
+    policy.register_buffer("action_std", torch.ones(action_dim))
+    if dataset_stats is not None and ACTION in dataset_stats:
+        std = torch.as_tensor(dataset_stats[ACTION]["std"], dtype=torch.float32)
+        policy.action_std.copy_(std.reshape(action_dim))
+
+
+def scale_action(action: Tensor, action_std: Tensor) -> Tensor:
+    """An expert action in std units (no mean removed): the training target under scaling."""
+    return action / (action_std + 1e-8)
+
+
+def unscale_action(output: Tensor, action_std: Tensor, clip: bool) -> Tensor:
+    """The action of a scaled policy: its output times std; with `clip`, the output is clipped to
+    [-1, 1] first. The original's `--il-out-action-norm` multiplies by std in the env wrapper,
+    after its evaluation applied `--clip-actions` to the policy output, which it does for BC and
+    skips for the Diffusion Policy (`rlf/rl/evaluation.py`: `args.alg != 'dp'`)."""
+    return (output.clamp(-1.0, 1.0) if clip else output) * action_std

@@ -10,6 +10,7 @@ from torch import Tensor
 
 from lerobot_drail.blocks.nn import mlp
 from lerobot_drail.blocks.vision import ConvMLP
+from lerobot_drail.policies.base import register_action_std, scale_action, unscale_action
 from lerobot_drail.policies.bc.configuration_bc import BCConfig
 
 
@@ -35,11 +36,7 @@ class BCPolicy(PreTrainedPolicy):
                 image_shape, 0, config.hidden_dims, action_dim, config.activation, config.cnn_feature_dim
             )
         if config.action_std_scaling:
-            # Ones until set from the dataset statistics; a loaded checkpoint restores its own.
-            self.register_buffer("action_std", torch.ones(action_dim))
-            if dataset_stats is not None and ACTION in dataset_stats:
-                std = torch.as_tensor(dataset_stats[ACTION]["std"], dtype=torch.float32)
-                self.action_std.copy_(std.reshape(action_dim))
+            register_action_std(self, action_dim, dataset_stats)
 
     def get_optim_params(self):
         return self.parameters()
@@ -51,7 +48,7 @@ class BCPolicy(PreTrainedPolicy):
         """MSE between predicted and expert actions: a scalar, or (B,) with reduction="none"."""
         target = batch[ACTION]
         if self.config.action_std_scaling:
-            target = target / (self.action_std + 1e-8)
+            target = scale_action(target, self.action_std)
         per_sample = F.mse_loss(self.net(batch[self.config.obs_key]), target, reduction="none").mean(-1)
         mse = per_sample.mean()
         return (per_sample if reduction == "none" else mse), {"mse": mse.item()}
@@ -60,7 +57,7 @@ class BCPolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         action = self.net(batch[self.config.obs_key])
         if self.config.action_std_scaling:
-            action = action.clamp(-1.0, 1.0) * self.action_std
+            action = unscale_action(action, self.action_std, clip=True)
         return action
 
     @torch.no_grad()

@@ -14,12 +14,14 @@ from torch import Tensor
 
 from lerobot_drail.blocks.diffusion import DiffusionSchedule, TimeEmbeddedMLP, ddpm_sample, denoising_loss
 from lerobot_drail.blocks.vision import UNetEncoder
+from lerobot_drail.policies.base import register_action_std, scale_action, unscale_action
 from lerobot_drail.policies.diffusion_mlp.configuration_diffusion_mlp import DiffusionMLPConfig
 
 
 class DiffusionMLPPolicy(PreTrainedPolicy):
     """Actions are sampled from p(a | s) by ancestral DDPM sampling (stochastic); states arrive
-    normalised by the preprocessor, actions are raw. With an `observation.image` input the
+    normalised by the preprocessor, actions are raw (in std units with `action_std_scaling`,
+    the sample multiplied back by std when acting). With an `observation.image` input the
     condition is the flattened output of `vision.UNetEncoder` (the U-Net's down path, trained
     end to end with the denoising loss), computed once per `select_action`."""
 
@@ -40,6 +42,8 @@ class DiffusionMLPPolicy(PreTrainedPolicy):
             obs_dim = self.encoder.feature_dim
         self.schedule = DiffusionSchedule(config.num_diffusion_steps)
         self.denoiser = TimeEmbeddedMLP(action_dim, obs_dim, config.hidden_dims, config.num_diffusion_steps)
+        if config.action_std_scaling:
+            register_action_std(self, action_dim, dataset_stats)
 
     def condition(self, batch: dict[str, Tensor]) -> Tensor:
         """The denoiser's condition: the (normalised) state, or the image features."""
@@ -55,6 +59,8 @@ class DiffusionMLPPolicy(PreTrainedPolicy):
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict[str, float]]:
         """Epsilon loss per sample (antithetic timesteps; an odd last sample draws its own)."""
         actions = batch[ACTION]
+        if self.config.action_std_scaling:
+            actions = scale_action(actions, self.action_std)
         n = actions.shape[0]
         t = self.schedule.antithetic_timesteps(n - n % 2, actions.device)
         if n % 2:
@@ -65,12 +71,16 @@ class DiffusionMLPPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        return ddpm_sample(
+        sample = ddpm_sample(
             self.denoiser,
             self.schedule,
             self.condition(batch),
             sampling_steps=self.config.sampling_steps,
             clip_denoised=self.config.clip_sample,
+            variance=self.config.sampling_variance,
+        )
+        return (
+            unscale_action(sample, self.action_std, clip=False) if self.config.action_std_scaling else sample
         )
 
     @torch.no_grad()
