@@ -22,7 +22,7 @@ BIN = 500_000
 
 def load(path: Path) -> tuple[list[dict], list[dict]]:
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return [r for r in rows if "iteration" in r], [r for r in rows if "eval_pc_success" in r]
+    return [r for r in rows if "train_env_return" in r], [r for r in rows if "eval_pc_success" in r]
 
 
 def main() -> None:
