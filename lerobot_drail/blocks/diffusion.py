@@ -171,6 +171,10 @@ def respaced_timesteps(num_steps: int, sampling_steps: int) -> list[int]:
     return sorted({round(k * stride) for k in range(sampling_steps)})
 
 
+# The noise an ancestral step adds: the posterior's ("fixed small") or beta_k ("fixed large").
+SAMPLING_VARIANCES = ("beta_tilde", "beta")
+
+
 @torch.no_grad()
 def ddpm_sample(
     denoiser: TimeEmbeddedMLP,
@@ -190,12 +194,13 @@ def ddpm_sample(
     estimate (clamped to +-`clip_denoised` when set) and steps to the posterior mean of
     q(x_{k-1} | x_k, x_0). `variance="beta_tilde"` adds the posterior's own variance ("fixed
     small") and returns the last step's mean; with few steps it under-disperses slightly: for
-    Gaussian data with the exact noise predictor, std 0.2 comes out as 0.199 (full chain), 0.175
-    (50 steps), 0.12 (10 steps). `variance="beta"` adds beta_k ("fixed large", DDPM's other
+    Gaussian data with the exact noise predictor, std 0.2 comes out as 0.198 (full chain), 0.173
+    (50 steps), 0.124 (10 steps), and with "beta" as 0.200, 0.211, 0.276
+    (`results/diffusion_sampler/variance_check.py`). `variance="beta"` adds beta_k ("fixed large", DDPM's other
     choice) at every step, the last included: the sampler of the paper's Diffusion Policy.
     """
-    if variance not in ("beta_tilde", "beta"):
-        raise ValueError(f"ddpm_sample: variance must be 'beta_tilde' or 'beta', got {variance!r}")
+    if variance not in SAMPLING_VARIANCES:
+        raise ValueError(f"ddpm_sample: variance must be one of {SAMPLING_VARIANCES}, got {variance!r}")
     T = schedule.num_steps
     steps = list(range(T)) if sampling_steps is None else respaced_timesteps(T, sampling_steps)
     abar_all = schedule.alphas_cumprod.double().tolist()
@@ -213,12 +218,11 @@ def ddpm_sample(
         mean = (math.sqrt(abar_prev) * beta / (1.0 - abar)) * x0 + (
             math.sqrt(1.0 - beta) * (1.0 - abar_prev) / (1.0 - abar)
         ) * x
-        x = mean
-        if variance == "beta":
-            std = math.sqrt(beta)
-        elif k > 0:
-            std = math.sqrt(beta * (1.0 - abar_prev) / (1.0 - abar))
-        else:
-            continue
-        x = x + std * torch.randn(x.shape, device=x.device, dtype=x.dtype, generator=generator)
+        # beta-tilde is 0 at the last step (abar_prev = 1): that step returns the mean.
+        std = math.sqrt(beta if variance == "beta" else beta * (1.0 - abar_prev) / (1.0 - abar))
+        x = (
+            mean + std * torch.randn(x.shape, device=x.device, dtype=x.dtype, generator=generator)
+            if std > 0
+            else mean
+        )
     return x

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
 
+from lerobot_drail.blocks.diffusion import SAMPLING_VARIANCES
 from lerobot_drail.policies.base import StatePolicyConfig
 
 
@@ -51,9 +52,9 @@ class DiffusionMLPConfig(StatePolicyConfig):
                 f"diffusion_mlp: sampling_steps must be in [1, {self.num_diffusion_steps}] or null, "
                 f"got {self.sampling_steps}"
             )
-        if self.sampling_variance not in ("beta", "beta_tilde"):
+        if self.sampling_variance not in SAMPLING_VARIANCES:
             raise ValueError(
-                f"diffusion_mlp: sampling_variance must be 'beta' or 'beta_tilde', got {self.sampling_variance!r}"
+                f"diffusion_mlp: sampling_variance must be one of {SAMPLING_VARIANCES}, got {self.sampling_variance!r}"
             )
         if self.clip_sample is not None and self.clip_sample <= 0:
             raise ValueError(f"diffusion_mlp: clip_sample must be positive or null, got {self.clip_sample}")
