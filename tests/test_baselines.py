@@ -15,7 +15,13 @@ from lerobot.rewards.factory import get_reward_model_class, make_reward_model
 from safetensors.torch import load_file
 from torch import nn
 
-from lerobot_drail.blocks.diffusion import DiffusionSchedule, ddpm_sample, denoising_loss, respaced_timesteps
+from lerobot_drail.blocks.diffusion import (
+    DiffusionSchedule,
+    GaussianEpsilonOracle,
+    ddpm_sample,
+    denoising_loss,
+    respaced_timesteps,
+)
 from lerobot_drail.data.load import load_expert_transitions
 from lerobot_drail.policies.bc.configuration_bc import BCConfig
 from lerobot_drail.policies.bc.modeling_bc import BCPolicy
@@ -241,22 +247,9 @@ def test_reward_model_save_load_round_trip(tmp_path, config_cls):
 # --- the DDPM sampler ----------------------------------------------------------------------------
 
 
-class GaussianOracle(nn.Module):
-    """The exact epsilon predictor for data ~ N(mu, sigma^2 I), ignoring the condition."""
-
-    def __init__(self, schedule: DiffusionSchedule, mu: float, sigma: float, dim: int = 2):
-        super().__init__()
-        self.schedule, self.mu, self.sigma, self.data_dim = schedule, mu, sigma, dim
-
-    def forward(self, x_t, t, cond=None):
-        abar = self.schedule.alphas_cumprod[t, None].double()
-        var = abar * self.sigma**2 + 1 - abar
-        return ((1 - abar).sqrt() * (x_t.double() - abar.sqrt() * self.mu) / var).to(x_t.dtype)
-
-
 def test_ddpm_sampler_recovers_a_gaussian():
     schedule = DiffusionSchedule(1000)
-    oracle = GaussianOracle(schedule, mu=0.5, sigma=0.2)
+    oracle = GaussianEpsilonOracle(schedule, mu=0.5, sigma=0.2)
     cond = torch.zeros(4000, 1)
     full = ddpm_sample(oracle, schedule, cond, generator=torch.Generator().manual_seed(0))
     assert full.shape == (4000, 2)

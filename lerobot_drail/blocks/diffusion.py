@@ -171,6 +171,20 @@ def respaced_timesteps(num_steps: int, sampling_steps: int) -> list[int]:
     return sorted({round(k * stride) for k in range(sampling_steps)})
 
 
+class GaussianEpsilonOracle(nn.Module):
+    """The exact noise predictor for data ~ N(mu, sigma^2 I) under `schedule`, ignoring the
+    condition: a denoiser with no learning error, to check a sampler against the known answer."""
+
+    def __init__(self, schedule: DiffusionSchedule, mu: float, sigma: float, dim: int = 2):
+        super().__init__()
+        self.schedule, self.mu, self.sigma, self.data_dim = schedule, mu, sigma, dim
+
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
+        abar = self.schedule.alphas_cumprod[t, None].double()
+        var = abar * self.sigma**2 + 1 - abar
+        return ((1 - abar).sqrt() * (x_t.double() - abar.sqrt() * self.mu) / var).to(x_t.dtype)
+
+
 # The noise an ancestral step adds: the posterior's ("fixed small") or beta_k ("fixed large").
 SAMPLING_VARIANCES = ("beta_tilde", "beta")
 

@@ -8,29 +8,19 @@ import platform
 
 import torch
 
-from lerobot_drail.blocks.diffusion import SAMPLING_VARIANCES, DiffusionSchedule, ddpm_sample
+from lerobot_drail.blocks.diffusion import (
+    SAMPLING_VARIANCES,
+    DiffusionSchedule,
+    GaussianEpsilonOracle,
+    ddpm_sample,
+)
 
 MU, SIGMA = 0.5, 0.2
 
 
-class GaussianOracle(torch.nn.Module):
-    """The exact epsilon predictor for N(MU, SIGMA^2) data."""
-
-    data_dim = 2
-
-    def __init__(self, schedule: DiffusionSchedule):
-        super().__init__()
-        self.schedule = schedule
-
-    def forward(self, x_t, t, cond=None):
-        abar = self.schedule.alphas_cumprod[t, None].double()
-        var = abar * SIGMA**2 + 1 - abar
-        return ((1 - abar).sqrt() * (x_t.double() - abar.sqrt() * MU) / var).to(x_t.dtype)
-
-
 torch.set_num_threads(1)
 schedule = DiffusionSchedule(1000)
-oracle, cond = GaussianOracle(schedule), torch.zeros(4000, 1)
+oracle, cond = GaussianEpsilonOracle(schedule, MU, SIGMA), torch.zeros(4000, 1)
 print(f"# {platform.processor() or platform.machine()}, torch {torch.__version__}; target std {SIGMA}")
 for variance in SAMPLING_VARIANCES:
     for steps in (None, 50, 10):

@@ -25,7 +25,7 @@ import torch
 
 from lerobot_drail.data.load import load_expert_transitions
 from lerobot_drail.io.repos import default_dataset_root
-from lerobot_drail.rewards.scoring import AdversarialFrameScorer
+from lerobot_drail.rewards.scoring import make_adversarial_frame_scorer
 from lerobot_drail.runs.checkpoint import find_checkpoint, load_policy
 from lerobot_drail.scripts.score import load_reward_model, resolve_reward_dir
 from lerobot_drail.tasks import get_task
@@ -101,8 +101,7 @@ def main() -> None:
         sources[ref] = rollouts(ref)
     for model_ref in args.models:
         model = load_reward_model(resolve_reward_dir(model_ref, None), "cpu")
-        stochastic = model.config.type in ("drail", "diffail")
-        scorer = AdversarialFrameScorer(model, n_samples=8 if stochastic else 1)
+        scorer = make_adversarial_frame_scorer(model)
         print(f"reward model {model_ref} ({model.config.type}):")
         for name, episodes in sources.items():
             means = np.array(

@@ -15,7 +15,7 @@ the goal's y offset from the initial gripper position (the boxes: -0.14 to -0.10
 
 For a checkpoint of an adversarial run, its reward model (the same checkpoint's) scores every
 episode's (observation, action) pairs as PPO saw them (`predict_reward` through
-`AdversarialFrameScorer`, 8 draws per pair for the diffusion models, before any return
+`make_adversarial_frame_scorer`, 8 draws per pair for the diffusion models, before any return
 normalisation): the mean reward per step and per episode of successes and of failures.
 
 python results/paper_budget/fetch_pick_failures.py expert <run>/checkpoints/<step> [...] \
@@ -33,7 +33,7 @@ import argparse
 import numpy as np
 import torch
 
-from lerobot_drail.rewards.scoring import AdversarialFrameScorer
+from lerobot_drail.rewards.scoring import make_adversarial_frame_scorer
 from lerobot_drail.runs.checkpoint import find_checkpoint, load_policy, read_training_summary
 from lerobot_drail.runs.evaluation import policy_actions
 from lerobot_drail.scripts.score import load_reward_model, resolve_reward_dir
@@ -116,7 +116,7 @@ def episodes_of(ref: str, mean_actions: bool) -> list[dict]:
     return episodes
 
 
-def report(ref: str, episodes: list[dict]) -> None:
+def report(episodes: list[dict]) -> None:
     splits = (
         ("all", lambda e: True),
         ("block in the 1.00 box", lambda e: e["object_in_box"]),
@@ -147,8 +147,7 @@ def report(ref: str, episodes: list[dict]) -> None:
 
 def report_rewards(ref: str, episodes: list[dict]) -> None:
     model = load_reward_model(resolve_reward_dir(ref, None), "cpu")
-    stochastic = model.config.type in ("drail", "diffail")
-    scorer = AdversarialFrameScorer(model, n_samples=8 if stochastic else 1)
+    scorer = make_adversarial_frame_scorer(model)
     for e, seed in zip(episodes, SEEDS, strict=True):
         e["rewards"] = np.asarray(
             scorer.score(torch.from_numpy(e["obs"]), torch.from_numpy(e["actions"]), seed=seed)
@@ -175,7 +174,7 @@ def main() -> None:
         episodes = episodes_of(ref, args.mean_actions)
         actions = "mean actions" if args.mean_actions and ref != "expert" else "actions as in evaluation"
         print(f"{ref}: {len(episodes)} episodes at noise 1.50, {actions}", flush=True)
-        report(ref, episodes)
+        report(episodes)
         if ref != "expert":
             report_rewards(ref, episodes)
 
