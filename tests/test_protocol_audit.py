@@ -245,9 +245,11 @@ class _RecordingRollout:
         return self._fields["done"]
 
 
-def test_the_discriminator_and_the_relabel_see_the_stored_action():
+@pytest.mark.parametrize(("action_field", "expected"), [("actions", 3.0), ("env_actions", 1.0)])
+def test_the_discriminator_and_the_relabel_see_the_stored_action(action_field, expected):
     """The original's discriminator scores and trains on the rollout storage's action (drail.py
-    `_compute_discrim_reward`: `storage.actions`), the raw sample unless --clip-actions."""
+    `_compute_discrim_reward`: `storage.actions`), the raw sample unless --clip-actions; with
+    `ppo.reward_on_executed_action` both see the executed (clipped) action instead."""
     import types
 
     import torch
@@ -263,16 +265,51 @@ def test_the_discriminator_and_the_relabel_see_the_stored_action():
 
     model = Model(batch_size=4, disc_epochs=1)
     expert = torch.zeros(8, 1)
-    update_discriminator(model, torch.optim.SGD([model.weight], lr=0.1), expert, expert, _RecordingRollout(8))
-    assert seen and set(seen) == {3.0}
+    optimizer = torch.optim.SGD([model.weight], lr=0.1)
+    update_discriminator(model, optimizer, expert, expert, _RecordingRollout(8), action_field=action_field)
+    assert seen and set(seen) == {expected}
 
     scorer = types.SimpleNamespace(
         config=types.SimpleNamespace(normalize_reward=False),
         reward_normalized=lambda obs, actions: actions.sum(-1),
     )
     rollout = _RecordingRollout(8)
-    relabel_rewards(scorer, rollout, torch.zeros(1))
-    assert rollout.rewards.flatten().tolist() == [3.0] * 8
+    relabel_rewards(scorer, rollout, torch.zeros(1), action_field=action_field)
+    assert rollout.rewards.flatten().tolist() == [expected] * 8
+
+
+@pytest.mark.parametrize("executed", [False, True])
+def test_the_loop_scores_the_action_the_config_names(maze_dataset, tmp_path, executed):
+    """An iteration of the online loop: with `ppo.reward_on_executed_action` the discriminator
+    trains on and the relabel scores the executed (clipped) actions while PPO keeps the raw
+    samples; without it both see the raw samples (Maze's PPO samples leave [-1, 1] at std 1)."""
+    import torch
+    from factories import parse_train_config
+    from test_train import TINY_ARGS
+
+    from lerobot_drail.tasks import get_task
+    from lerobot_drail.training.online import OnlineLoop
+
+    args = {**TINY_ARGS, "dataset.root": str(maze_dataset), "output_dir": str(tmp_path / "run")}
+    args["ppo.reward_on_executed_action"] = str(executed).lower()
+    loop = OnlineLoop(parse_train_config("configs/maze/drail.yaml", args), get_task("maze"))
+    scored: list[torch.Tensor] = []
+    trained: list[torch.Tensor] = []
+    relabel, step = loop.reward_model.fused_reward_normalized, loop.disc_step
+    loop.reward_model.fused_reward_normalized = lambda obs, actions: (
+        scored.append(actions.clone()) or relabel(obs, actions)
+    )
+    loop.disc_step = lambda eo, ea, ao, aa: trained.append(aa.clone()) or step(eo, ea, ao, aa)
+    try:
+        loop.iteration()
+        rollout = loop.collector.rollout
+        assert not torch.equal(rollout.actions, rollout.env_actions)  # some samples were clipped
+        expected = rollout.flat("env_actions" if executed else "actions")
+        assert len(scored) == 1 and torch.equal(scored[0], expected)
+        rows = {tuple(row) for row in expected.tolist()}
+        assert trained and all(tuple(row) in rows for batch in trained for row in batch.tolist())
+    finally:
+        loop.close()
 
 
 @pytest.mark.parametrize("reward_type", ["airl", "gail"])

@@ -41,6 +41,11 @@ class PPOHyperparameters:
     # stored and executed; its old log-probability stays that of the unclipped sample, as in
     # the original (clipping happens after the log-probability is taken).
     clip_actions: bool = False
+    # What the discriminator's update and the reward relabel see. False: the stored action (the
+    # original). True: the executed action, clipped to the action space, while PPO's ratio keeps
+    # the stored one; with clip_actions off that is the rollout of SB3 and CleanRL (PPO on the
+    # raw sample, the reward on what the env did). No effect with clip_actions on.
+    reward_on_executed_action: bool = False
     # A step cut by the time limit: True bootstraps its return from V(final observation) (the
     # original's --use-proper-time-limits, in every run config but Walker's); False treats it as
     # the episode's end, with no bootstrap (the original without that flag: its Walker configs).

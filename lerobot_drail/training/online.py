@@ -65,16 +65,18 @@ def update_discriminator(
     expert_actions: torch.Tensor,
     rollout: Rollout,
     step: DiscriminatorStep | None = None,
+    action_field: str = "actions",
 ) -> dict[str, float]:
     """At most one pass over the rollout's agent data, paired with `disc_epochs` shuffled passes
     over the expert set (full minibatches only): min(rollout / batch, disc_epochs x
     floor(N_expert / batch)) steps, as the original code's discriminator loop.
 
     `step` performs each update (default: `discriminator_step(reward_model, optimizer)`); every
-    kind draws the same random numbers."""
+    kind draws the same random numbers. `action_field` names the rollout's agent actions:
+    "actions" (stored) or "env_actions" (executed)."""
     batch = reward_model.config.batch_size
     epochs = getattr(reward_model.config, "disc_epochs", 1)
-    agent_obs, agent_actions = rollout.flat("obs"), rollout.flat("actions")
+    agent_obs, agent_actions = rollout.flat("obs"), rollout.flat(action_field)
     expert_batches = expert_obs_n.shape[0] // batch
     n_updates = min(agent_obs.shape[0] // batch, epochs * expert_batches)
     agent_order = torch.randperm(agent_obs.shape[0])[: n_updates * batch].view(n_updates, batch)
@@ -139,7 +141,11 @@ def _as_floats(values: list) -> list[float]:
 
 @torch.no_grad()
 def relabel_rewards(
-    reward_model: AdversarialRewardModel, rollout: Rollout, running_return: torch.Tensor, fused: bool = True
+    reward_model: AdversarialRewardModel,
+    rollout: Rollout,
+    running_return: torch.Tensor,
+    fused: bool = True,
+    action_field: str = "actions",
 ) -> None:
     """Fill `rollout.rewards` from the reward model in one batched pass.
 
@@ -147,8 +153,9 @@ def relabel_rewards(
     discounted reward return (no centring, no clipping); `running_return` carries that
     return across iterations and is updated in place. With `fused` (and a model that supports
     it) the rewards come from `fused_reward_normalized`: the same draws, in cache-sized chunks.
+    `action_field` names the actions scored, as in `update_discriminator`.
     """
-    obs, actions = rollout.flat("obs"), rollout.flat("actions")
+    obs, actions = rollout.flat("obs"), rollout.flat(action_field)
     if obs.dim() > 2:  # images: chunks bound the U-Net / CNN activation memory
         rewards = torch.cat(
             [
@@ -252,6 +259,7 @@ class OnlineLoop(TrainingLoop):
             self.disc_step = discriminator_step(
                 self.reward_model, self.optimizers["reward_model"], self.disc_step_kind
             )
+            self.reward_action_field = "env_actions" if hp.reward_on_executed_action else "actions"
         # The env reward's return statistics (RL on the env reward); a reward model keeps its own.
         self.env_return_normalizer = RunningMeanStd((), clip=None).to(device)
         self.steps_per_iteration = hp.n_envs * hp.n_steps
@@ -303,11 +311,16 @@ class OnlineLoop(TrainingLoop):
                 self.expert.actions,
                 rollout,
                 self.disc_step,
+                action_field=self.reward_action_field,
             )
             check_update("the discriminator update", disc_stats, "reward model", reward_model)
             t2 = self._clock()
             relabel_rewards(
-                reward_model, rollout, self.running_return, fused=self.disc_step_kind != "autograd"
+                reward_model,
+                rollout,
+                self.running_return,
+                fused=self.disc_step_kind != "autograd",
+                action_field=self.reward_action_field,
             )
             check_rewards("the relabelled rewards", rollout.rewards)
         t3 = self._clock()
